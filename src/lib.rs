@@ -1,0 +1,9 @@
+//! jamrec: jammed soft-sphere packings compressed isotropically above jamming
+//! onset, their exact shear and bulk moduli, and typed recordings of every step.
+//!
+//! The modules follow a fixed dependency order (see `../shared/STYLE.md`):
+//! [`space`] -> [`energy`] -> [`minimize`] -> [`elastic`] -> [`protocol`] ->
+//! [`record`]. [`msg`] holds the message types generated from `schemas/`.
+
+pub mod msg;
+pub mod record;
