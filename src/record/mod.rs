@@ -1,1 +1,26 @@
-pub mod x {}
+//! Recording: every message a run emits goes through one [`Sink`].
+//!
+//! - [`Message`] wraps the generated [`crate::msg`] types with their topic
+//!   ([`TOPICS`]) and their protobuf and JSON encodings.
+//! - [`Sink`] is the destination trait; [`FanOut`] feeds several sinks from one
+//!   stream, [`MemorySink`] keeps messages for tests and replay, [`NullSink`]
+//!   drops them.
+//! - [`JsonlSink`] writes JSON Lines, one `{"topic": ..., "message": {...}}`
+//!   record per line, into `<path>.partial` until [`Sink::finish`] renames it;
+//!   [`read_jsonl`] reads such a file back.
+//!
+//! The sink contract: [`Sink::flush`] at every accepted state makes everything
+//! emitted so far durable, so a crash leaves a readable `.partial` record up to
+//! the last accepted state; [`Sink::finish`] once at a clean end.
+
+mod error;
+mod jsonl;
+mod message;
+#[cfg(test)]
+mod samples;
+mod sink;
+
+pub use error::RecordError;
+pub use jsonl::{JsonlSink, read_jsonl};
+pub use message::{Message, TOPICS};
+pub use sink::{FanOut, MemorySink, NullSink, Sink};

@@ -1,0 +1,157 @@
+//! Energy and forces of a packing: the hot kernel of every minimization.
+
+use super::PowerLaw;
+use crate::space::{NeighborList, NeighborParams, Packing, Vector};
+
+/// The potential together with the neighbour list it is evaluated on.
+#[derive(Clone, Debug)]
+pub struct ForceField<const D: usize> {
+    potential: PowerLaw,
+    neighbors: NeighborList<D>,
+}
+
+impl<const D: usize> ForceField<D> {
+    /// A force field for `potential` with interaction range `cutoff` (the
+    /// largest pair diameter of the packing).
+    #[must_use]
+    pub fn new(potential: PowerLaw, cutoff: f64, params: NeighborParams) -> Self {
+        Self { potential, neighbors: NeighborList::new(cutoff, params) }
+    }
+
+    /// The pair potential.
+    #[must_use]
+    pub fn potential(&self) -> &PowerLaw {
+        &self.potential
+    }
+
+    /// Replaces the potential (the alpha switch of PHYSICS.md 5.6).
+    pub fn set_potential(&mut self, potential: PowerLaw) {
+        self.potential = potential;
+    }
+
+    /// Brings the neighbour list up to date for `packing`.
+    pub fn refresh(&mut self, packing: &Packing<D>) {
+        self.neighbors.update(&packing.positions, &packing.sim_box);
+    }
+
+    /// Candidate pairs of the current neighbour list.
+    #[must_use]
+    pub fn pairs(&self) -> &[[u32; 2]] {
+        self.neighbors.pairs()
+    }
+
+    /// Number of neighbour-list rebuilds so far.
+    #[must_use]
+    pub fn rebuilds(&self) -> u64 {
+        self.neighbors.rebuilds()
+    }
+
+    /// Total potential energy `U = sum_{i<j} U(r_ij)`.
+    #[must_use]
+    pub fn energy(&mut self, packing: &Packing<D>) -> f64 {
+        self.refresh(packing);
+        let b = &packing.sim_box;
+        let mut u = 0.0;
+        for &[i, j] in self.neighbors.pairs() {
+            let (i, j) = (i as usize, j as usize);
+            let d = b.min_image(packing.positions[i] - packing.positions[j]);
+            let sigma = 0.5 * (packing.diameters[i] + packing.diameters[j]);
+            let r2 = d.norm_squared();
+            if r2 < sigma * sigma {
+                u += self.potential.pair(r2.sqrt(), sigma).energy;
+            }
+        }
+        u
+    }
+
+    /// Forces `f_i = -dU/dx_i` into `forces` (overwritten); returns `U`.
+    pub fn energy_forces(&mut self, packing: &Packing<D>, forces: &mut [Vector<D>]) -> f64 {
+        self.refresh(packing);
+        for f in forces.iter_mut() {
+            *f = Vector::<D>::zeros();
+        }
+        let b = &packing.sim_box;
+        let x = &packing.positions;
+        let s = &packing.diameters;
+        let pot = self.potential;
+        let mut u = 0.0;
+        for &[i, j] in self.neighbors.pairs() {
+            let (i, j) = (i as usize, j as usize);
+            let d = b.min_image(x[i] - x[j]);
+            let sigma = 0.5 * (s[i] + s[j]);
+            let r2 = d.norm_squared();
+            if r2 < sigma * sigma {
+                let r = r2.sqrt();
+                let t = pot.pair(r, sigma);
+                u += t.energy;
+                // f_ij = -U'(r) r_ij / r, the force on i from j.
+                let fij = d * (-t.du / r);
+                forces[i] += fij;
+                forces[j] -= fij;
+            }
+        }
+        u
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::space::{SimBox, bidisperse_diameters};
+    use rand::SeedableRng;
+
+    fn dense_packing<const D: usize>(n: usize, phi: f64, strain: f64, seed: u64) -> Packing<D> {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut p = Packing::<D>::random(bidisperse_diameters(n, 1.4), phi, &mut rng);
+        p.sim_box.strain = strain;
+        p
+    }
+
+    fn check_forces<const D: usize>(alpha: f64) {
+        let mut p = dense_packing::<D>(24, 0.9, 0.13, 3);
+        let mut ff = ForceField::<D>::new(PowerLaw::new(alpha).expect("valid"), 1.4, NeighborParams::default());
+        let mut f = vec![Vector::<D>::zeros(); p.len()];
+        let u0 = ff.energy_forces(&p, &mut f);
+        assert!(u0 > 0.0);
+        let h = 1e-6;
+        for i in [0, 5, 17, 23] {
+            for a in 0..D {
+                let x0 = p.positions[i][a];
+                p.positions[i][a] = x0 + h;
+                let up = ff.energy(&p);
+                p.positions[i][a] = x0 - h;
+                let um = ff.energy(&p);
+                p.positions[i][a] = x0;
+                let fd = -(up - um) / (2.0 * h);
+                assert!((fd - f[i][a]).abs() < 1e-7, "D={D} alpha={alpha} i={i} a={a}: {fd} vs {}", f[i][a]);
+            }
+        }
+        // Newton's third law: the total force vanishes.
+        let total: Vector<D> = f.iter().sum();
+        assert!(total.norm() < 1e-12);
+    }
+
+    #[test]
+    fn force_is_minus_gradient_of_energy() {
+        for alpha in [2.0, 2.5, 3.0] {
+            check_forces::<2>(alpha);
+            check_forces::<3>(alpha);
+        }
+    }
+
+    #[test]
+    fn energy_is_translation_invariant_and_sheared_box_consistent() {
+        let mut p = dense_packing::<2>(40, 0.95, 0.3, 9);
+        let mut ff = ForceField::<2>::new(PowerLaw::new(2.0).expect("valid"), 1.4, NeighborParams::default());
+        let u0 = ff.energy(&p);
+        for x in &mut p.positions {
+            *x += Vector::<2>::new(0.37, -1.91);
+        }
+        assert!((ff.energy(&p) - u0).abs() < 1e-12 * u0);
+        // A strain of 1 is the same periodic system as a strain of 0.
+        p.sim_box = SimBox { box_len: p.sim_box.box_len, strain: 1.3 };
+        let u13 = ff.energy(&p);
+        p.sim_box.strain = 0.3;
+        assert!((ff.energy(&p) - u13).abs() < 1e-12 * u13);
+    }
+}

@@ -1,0 +1,12 @@
+//! Interactions: the power-law pair potential, forces and energy, contacts and
+//! rattlers, and the virial stress.
+
+mod contacts;
+mod forces;
+mod potential;
+mod stress;
+
+pub use contacts::{Contact, ContactNetwork, find_contacts, isostatic_count, rattlers};
+pub use forces::ForceField;
+pub use potential::{PairTerms, PowerLaw};
+pub use stress::Observables;

@@ -1,0 +1,219 @@
+//! FIRE, the Fast Inertial Relaxation Engine: Bitzek, Koskinen, Gähler,
+//! Moseler and Gumbsch, PRL 97, 170201 (2006), integrated with the
+//! semi-implicit Euler scheme and the half-step correction of "FIRE 2.0",
+//! Guénolé et al., Comput. Mater. Sci. 175, 109584 (2020).
+//!
+//! Stopping criteria (PHYSICS.md 4), checked before every step in this order:
+//! 1. unjammed: potential energy per particle below
+//!    `unjammed_energy_per_particle` (1e-30 eps by default, i.e. all overlaps
+//!    have practically vanished: at the lowest pressure the protocol targets,
+//!    1e-10, the energy per particle is still ~1e-17 for alpha = 2.5);
+//!    checked first because a fully separated state also has zero force;
+//! 2. converged: `((1/N) sum_i |f_i|)^2 < force_tol_sq` (1e-32 by default);
+//! 3. the iteration cap `max_iterations`: reported as
+//!    [`MinimizerStatus::IterationCap`], never silent.
+
+use crate::energy::ForceField;
+use crate::space::{Packing, Vector};
+
+/// FIRE settings. Masses are 1; times are in units of `sqrt(m sigma_s^2 / eps)`.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FireParams {
+    /// Initial time step. Default 0.05: well inside the stability limit
+    /// `2 / omega_max ~ 0.6` of the stiffest (alpha = 2, small-small) contacts.
+    pub dt_start: f64,
+    /// Largest time step, `10 dt_start` as Bitzek et al. recommend. Default 0.5.
+    pub dt_max: f64,
+    /// Smallest time step the decrease may reach, `0.02 dt_start` (FIRE 2.0).
+    pub dt_min: f64,
+    /// Steps with `F.v > 0` before dt may grow (`N_min`, Bitzek et al.: 5).
+    pub n_min: u32,
+    /// Time-step growth factor (Bitzek et al.: 1.1).
+    pub f_inc: f64,
+    /// Time-step decrease factor on `F.v <= 0` (Bitzek et al.: 0.5).
+    pub f_dec: f64,
+    /// Initial velocity-mixing parameter (Bitzek et al.: 0.1).
+    pub alpha_start: f64,
+    /// Decay of the mixing parameter (Bitzek et al.: 0.99).
+    pub f_alpha: f64,
+    /// Convergence: `((1/N) sum |f_i|)^2` below this (PHYSICS.md 4: 1e-32).
+    pub force_tol_sq: f64,
+    /// Unjammed exit: energy per particle below this (1e-30 eps).
+    pub unjammed_energy_per_particle: f64,
+    /// Iteration cap per minimization (default 2,000,000).
+    pub max_iterations: u64,
+}
+
+impl Default for FireParams {
+    fn default() -> Self {
+        Self {
+            dt_start: 0.05,
+            dt_max: 0.5,
+            dt_min: 0.001,
+            n_min: 5,
+            f_inc: 1.1,
+            f_dec: 0.5,
+            alpha_start: 0.1,
+            f_alpha: 0.99,
+            force_tol_sq: 1e-32,
+            unjammed_energy_per_particle: 1e-30,
+            max_iterations: 2_000_000,
+        }
+    }
+}
+
+impl FireParams {
+    /// Checks that every setting is finite and in range; names the offender.
+    pub fn validate(&self) -> Result<(), String> {
+        let pos = [
+            ("dt_start", self.dt_start),
+            ("dt_max", self.dt_max),
+            ("dt_min", self.dt_min),
+            ("f_inc", self.f_inc),
+            ("f_dec", self.f_dec),
+            ("alpha_start", self.alpha_start),
+            ("f_alpha", self.f_alpha),
+            ("force_tol_sq", self.force_tol_sq),
+            ("unjammed_energy_per_particle", self.unjammed_energy_per_particle),
+        ];
+        for (name, v) in pos {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("fire.{name} must be a positive finite number, got {v}"));
+            }
+        }
+        if self.dt_min > self.dt_start || self.dt_start > self.dt_max {
+            return Err("fire time steps must satisfy dt_min <= dt_start <= dt_max".into());
+        }
+        if self.f_inc <= 1.0 || self.f_dec >= 1.0 || self.f_alpha >= 1.0 || self.alpha_start >= 1.0 {
+            return Err("fire needs f_inc > 1 and f_dec, f_alpha, alpha_start < 1".into());
+        }
+        if self.max_iterations == 0 {
+            return Err("fire.max_iterations must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
+/// How a minimization ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MinimizerStatus {
+    /// The force criterion was met.
+    Converged,
+    /// The energy per particle fell below the unjammed threshold.
+    Unjammed,
+    /// The iteration cap was reached first.
+    IterationCap,
+}
+
+/// Result of one minimization.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FireReport {
+    /// Why it stopped.
+    pub status: MinimizerStatus,
+    /// FIRE steps taken (force evaluations minus one).
+    pub iterations: u64,
+    /// Final potential energy.
+    pub energy: f64,
+    /// Final `((1/N) sum_i |f_i|)^2`.
+    pub mean_force_sq: f64,
+}
+
+/// `((1/N) sum_i |f_i|)^2`.
+fn mean_force_sq<const D: usize>(forces: &[Vector<D>]) -> f64 {
+    let m = forces.iter().map(|f| f.norm()).sum::<f64>() / forces.len().max(1) as f64;
+    m * m
+}
+
+/// Minimizes the energy of `packing` at fixed box, in place, from rest.
+pub fn minimize<const D: usize>(packing: &mut Packing<D>, field: &mut ForceField<D>, params: &FireParams) -> FireReport {
+    let n = packing.len();
+    let mut v = vec![Vector::<D>::zeros(); n];
+    let mut f = vec![Vector::<D>::zeros(); n];
+    let mut energy = field.energy_forces(packing, &mut f);
+    let mut dt = params.dt_start;
+    let mut mix = params.alpha_start;
+    let mut n_positive = 0u32;
+    let unjammed = params.unjammed_energy_per_particle * n as f64;
+    let mut iterations = 0u64;
+    loop {
+        let fsq = mean_force_sq(&f);
+        let status = if energy < unjammed {
+            Some(MinimizerStatus::Unjammed)
+        } else if fsq < params.force_tol_sq {
+            Some(MinimizerStatus::Converged)
+        } else if iterations >= params.max_iterations {
+            Some(MinimizerStatus::IterationCap)
+        } else {
+            None
+        };
+        if let Some(status) = status {
+            return FireReport { status, iterations, energy, mean_force_sq: fsq };
+        }
+        let power: f64 = f.iter().zip(&v).map(|(f, v)| f.dot(v)).sum();
+        if power > 0.0 {
+            n_positive += 1;
+            if n_positive > params.n_min {
+                dt = (dt * params.f_inc).min(params.dt_max);
+                mix *= params.f_alpha;
+            }
+        } else {
+            n_positive = 0;
+            dt = (dt * params.f_dec).max(params.dt_min);
+            mix = params.alpha_start;
+            // FIRE 2.0: step back half a step before stopping.
+            for (x, v) in packing.positions.iter_mut().zip(&mut v) {
+                *x -= *v * (0.5 * dt);
+                *v = Vector::<D>::zeros();
+            }
+        }
+        // Semi-implicit Euler with velocity mixing v <- (1-a) v + a |v| F^.
+        for (v, f) in v.iter_mut().zip(&f) {
+            *v += *f * dt;
+        }
+        let vnorm: f64 = v.iter().map(|v| v.norm_squared()).sum::<f64>().sqrt();
+        let fnorm: f64 = f.iter().map(|f| f.norm_squared()).sum::<f64>().sqrt();
+        if fnorm > 0.0 {
+            let scale = mix * vnorm / fnorm;
+            for (v, f) in v.iter_mut().zip(&f) {
+                *v = *v * (1.0 - mix) + *f * scale;
+            }
+        }
+        for (x, v) in packing.positions.iter_mut().zip(&v) {
+            *x += *v * dt;
+        }
+        energy = field.energy_forces(packing, &mut f);
+        iterations += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::energy::PowerLaw;
+    use crate::space::{NeighborParams, SimBox};
+
+    #[test]
+    fn relaxes_an_overlapping_pair_to_contact_and_reports_the_cap() {
+        let mut p = Packing::<2> {
+            positions: vec![Vector::<2>::new(1.0, 1.0), Vector::<2>::new(1.5, 1.0)],
+            diameters: vec![1.0, 1.0],
+            sim_box: SimBox::new(10.0),
+        };
+        let mut ff = ForceField::new(PowerLaw::new(2.0).expect("valid"), 1.0, NeighborParams::default());
+        let r = minimize(&mut p, &mut ff, &FireParams::default());
+        assert_eq!(r.status, MinimizerStatus::Unjammed);
+        assert!((p.positions[1] - p.positions[0]).norm() >= 1.0 - 1e-14);
+        let mut q = Packing::<2> {
+            positions: vec![Vector::<2>::new(1.0, 1.0), Vector::<2>::new(1.5, 1.0)],
+            diameters: vec![1.0, 1.0],
+            sim_box: SimBox::new(10.0),
+        };
+        let capped = FireParams { max_iterations: 3, ..FireParams::default() };
+        let r = minimize(&mut q, &mut ff, &capped);
+        assert_eq!(r.status, MinimizerStatus::IterationCap);
+        assert_eq!(r.iterations, 3);
+        assert!(FireParams::default().validate().is_ok());
+        assert!(FireParams { f_dec: 1.5, ..FireParams::default() }.validate().is_err());
+    }
+}
