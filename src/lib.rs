@@ -5,5 +5,11 @@
 //! [`space`] -> [`energy`] -> [`minimize`] -> [`elastic`] -> [`protocol`] ->
 //! [`record`]. [`msg`] holds the message types generated from `schemas/`.
 
+pub mod elastic;
+pub mod energy;
+pub mod minimize;
 pub mod msg;
+pub mod packing_file;
+pub mod protocol;
 pub mod record;
+pub mod space;

@@ -20,5 +20,8 @@ pub use v1::*;
 /// The current format version as a message.
 #[must_use]
 pub fn format_version() -> FormatVersion {
-    FormatVersion { major: FORMAT_MAJOR, minor: FORMAT_MINOR }
+    FormatVersion {
+        major: FORMAT_MAJOR,
+        minor: FORMAT_MINOR,
+    }
 }

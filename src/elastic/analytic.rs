@@ -33,7 +33,11 @@ pub struct ModuliParams {
 
 impl Default for ModuliParams {
     fn default() -> Self {
-        Self { dense_fallback_max: 6000, eigen_cutoff: 1e-10, lu_residual_max: 1e-8 }
+        Self {
+            dense_fallback_max: 6000,
+            eigen_cutoff: 1e-10,
+            lu_residual_max: 1e-8,
+        }
     }
 }
 
@@ -73,7 +77,11 @@ pub struct ModuliResult {
 
 /// Computes `G`, `G_a`, `G_n`, `B` from the backbone of a measured packing.
 #[must_use]
-pub fn analytic_moduli<const D: usize>(obs: &Observables<D>, volume: f64, params: &ModuliParams) -> ModuliResult {
+pub fn analytic_moduli<const D: usize>(
+    obs: &Observables<D>,
+    volume: f64,
+    params: &ModuliParams,
+) -> ModuliResult {
     let bb = Backbone::new(obs, volume);
     let d2v = (D * D) as f64 * volume;
     let g_affine = bb.shear_affine_sum() / volume;
@@ -211,8 +219,16 @@ fn relative_residual(a: &SparseColMat<usize, f64>, u: &Mat<f64>, b: &Mat<f64>) -
                 y[i] += v * u[(j, col)];
             }
         }
-        let num: f64 = y.iter().enumerate().map(|(i, y)| (y - b[(i, col)]).powi(2)).sum::<f64>().sqrt();
-        let den: f64 = (0..b.nrows()).map(|i| b[(i, col)].powi(2)).sum::<f64>().sqrt();
+        let num: f64 = y
+            .iter()
+            .enumerate()
+            .map(|(i, y)| (y - b[(i, col)]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let den: f64 = (0..b.nrows())
+            .map(|i| b[(i, col)].powi(2))
+            .sum::<f64>()
+            .sqrt();
         worst = worst.max(if den > 0.0 { num / den } else { num });
     }
     worst
@@ -229,7 +245,9 @@ fn dense_pseudo_inverse<const D: usize>(
     let keep: Vec<usize> = (0..bb.n_particles()).filter(|&p| !bb.rattler[p]).collect();
     let full = bb.dense_hessian();
     let dim = D * keep.len();
-    let sub = Mat::<f64>::from_fn(dim, dim, |r, c| full[(D * keep[r / D] + r % D, D * keep[c / D] + c % D)]);
+    let sub = Mat::<f64>::from_fn(dim, dim, |r, c| {
+        full[(D * keep[r / D] + r % D, D * keep[c / D] + c % D)]
+    });
     let vg: Vec<f64> = (0..dim).map(|r| xi[keep[r / D]][r % D]).collect();
     let vb: Vec<f64> = (0..dim).map(|r| xib[keep[r / D]][r % D]).collect();
     match sub.self_adjoint_eigen(Side::Lower) {
@@ -257,6 +275,10 @@ fn dense_pseudo_inverse<const D: usize>(
             );
             (qg, qb, msg)
         }
-        Err(e) => (f64::NAN, f64::NAN, format!("dense eigen-decomposition failed ({e:?})")),
+        Err(e) => (
+            f64::NAN,
+            f64::NAN,
+            format!("dense eigen-decomposition failed ({e:?})"),
+        ),
     }
 }

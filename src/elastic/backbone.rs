@@ -36,7 +36,12 @@ impl<const D: usize> Backbone<D> {
     pub fn new(obs: &Observables<D>, volume: f64) -> Self {
         let contacts: Vec<Contact<D>> = obs.backbone.iter().map(|&k| obs.contacts[k]).collect();
         let stiffness = contacts.iter().map(pair_stiffness).collect();
-        Self { contacts, stiffness, rattler: obs.rattler.clone(), volume }
+        Self {
+            contacts,
+            stiffness,
+            rattler: obs.rattler.clone(),
+            volume,
+        }
     }
 
     /// Number of particles (rattlers included).
@@ -62,7 +67,10 @@ impl<const D: usize> Backbone<D> {
     /// Affine bulk sum `sum (r^2 U'' + r U')`.
     #[must_use]
     pub fn bulk_affine_sum(&self) -> f64 {
-        self.contacts.iter().map(|c| c.r * c.r * c.terms.d2u + c.r * c.terms.du).sum()
+        self.contacts
+            .iter()
+            .map(|c| c.r * c.r * c.terms.d2u + c.r * c.terms.du)
+            .sum()
     }
 
     /// Mixed derivatives for simple shear, `Xi_i = sum_j k_ij (r_y e_x)`, and

@@ -9,7 +9,10 @@ use crate::energy::{ForceField, Observables};
 use crate::minimize::{FireParams, MinimizerStatus, minimize};
 use crate::space::Packing;
 
-fn full_stress<const D: usize>(p: &Packing<D>, field: &mut ForceField<D>) -> nalgebra::SMatrix<f64, D, D> {
+fn full_stress<const D: usize>(
+    p: &Packing<D>,
+    field: &mut ForceField<D>,
+) -> nalgebra::SMatrix<f64, D, D> {
     let obs = Observables::measure(p, field);
     let mut s = nalgebra::SMatrix::<f64, D, D>::zeros();
     for c in &obs.contacts {
@@ -53,7 +56,10 @@ pub fn numeric_bulk_modulus<const D: usize>(
         q.scale_to_phi(packing.phi() / (1.0 + e));
         let r = minimize(&mut q, field, fire);
         ok &= r.status == MinimizerStatus::Converged;
-        pv[k] = (full_stress(&q, field).trace() / D as f64, q.sim_box.volume());
+        pv[k] = (
+            full_stress(&q, field).trace() / D as f64,
+            q.sim_box.volume(),
+        );
     }
     let v = packing.sim_box.volume();
     (-v * (pv[0].0 - pv[1].0) / (pv[0].1 - pv[1].1), ok)

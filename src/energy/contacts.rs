@@ -25,7 +25,10 @@ pub type ContactNetwork = Vec<(u32, u32)>;
 
 /// All overlapping pairs of a packing, sorted by `(i, j)`.
 #[must_use]
-pub fn find_contacts<const D: usize>(packing: &Packing<D>, field: &mut ForceField<D>) -> Vec<Contact<D>> {
+pub fn find_contacts<const D: usize>(
+    packing: &Packing<D>,
+    field: &mut ForceField<D>,
+) -> Vec<Contact<D>> {
     field.refresh(packing);
     let b = &packing.sim_box;
     let mut out = Vec::new();
@@ -38,7 +41,14 @@ pub fn find_contacts<const D: usize>(packing: &Packing<D>, field: &mut ForceFiel
             let r = r2.sqrt();
             let terms = field.potential().pair(r, sigma);
             if terms.du != 0.0 {
-                out.push(Contact { i, j, rij, r, sigma, terms });
+                out.push(Contact {
+                    i,
+                    j,
+                    rij,
+                    r,
+                    sigma,
+                    terms,
+                });
             }
         }
     }
@@ -85,7 +95,11 @@ pub fn rattlers<const D: usize>(n: usize, contacts: &[Contact<D>]) -> Vec<bool> 
 /// there is no backbone).
 #[must_use]
 pub fn isostatic_count(dim: usize, n_nonrattlers: usize) -> usize {
-    if n_nonrattlers == 0 { 0 } else { dim * n_nonrattlers - dim + 1 }
+    if n_nonrattlers == 0 {
+        0
+    } else {
+        dim * n_nonrattlers - dim + 1
+    }
 }
 
 #[cfg(test)]
@@ -100,7 +114,11 @@ mod tests {
             rij: Vector::<D>::zeros(),
             r: 1.0,
             sigma: 1.0,
-            terms: PairTerms { energy: 0.0, du: -1.0, d2u: 1.0 },
+            terms: PairTerms {
+                energy: 0.0,
+                du: -1.0,
+                d2u: 1.0,
+            },
         }
     }
 
@@ -109,7 +127,19 @@ mod tests {
         // A 2D core where every particle of {0,1,2,3} touches the three others
         // (3 contacts each = d + 1); particle 4 hangs on 0 and 1 (2 contacts);
         // particle 5 touches 4 and 2 and 3: once 4 goes, 5 has 2 and goes too.
-        let pairs = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3), (0, 4), (1, 4), (4, 5), (2, 5), (3, 5)];
+        let pairs = [
+            (0, 1),
+            (0, 2),
+            (0, 3),
+            (1, 2),
+            (1, 3),
+            (2, 3),
+            (0, 4),
+            (1, 4),
+            (4, 5),
+            (2, 5),
+            (3, 5),
+        ];
         let contacts: Vec<Contact<2>> = pairs.iter().map(|&(i, j)| c(i, j)).collect();
         let contacts3: Vec<Contact<3>> = pairs.iter().map(|&(i, j)| c(i, j)).collect();
         let r = rattlers::<2>(7, &contacts);
@@ -135,7 +165,11 @@ mod tests {
             diameters: vec![1.0, 1.4],
             sim_box: SimBox::new(5.0),
         };
-        let mut f = ForceField::new(PowerLaw::new(2.0).expect("valid"), 1.4, NeighborParams::default());
+        let mut f = ForceField::new(
+            PowerLaw::new(2.0).expect("valid"),
+            1.4,
+            NeighborParams::default(),
+        );
         let cs = find_contacts(&p, &mut f);
         assert_eq!(cs.len(), 1);
         assert!((cs[0].r - 0.15).abs() < 1e-12);

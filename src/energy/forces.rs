@@ -15,7 +15,10 @@ impl<const D: usize> ForceField<D> {
     /// largest pair diameter of the packing).
     #[must_use]
     pub fn new(potential: PowerLaw, cutoff: f64, params: NeighborParams) -> Self {
-        Self { potential, neighbors: NeighborList::new(cutoff, params) }
+        Self {
+            potential,
+            neighbors: NeighborList::new(cutoff, params),
+        }
     }
 
     /// The pair potential.
@@ -109,7 +112,11 @@ mod tests {
 
     fn check_forces<const D: usize>(alpha: f64) {
         let mut p = dense_packing::<D>(24, 0.9, 0.13, 3);
-        let mut ff = ForceField::<D>::new(PowerLaw::new(alpha).expect("valid"), 1.4, NeighborParams::default());
+        let mut ff = ForceField::<D>::new(
+            PowerLaw::new(alpha).expect("valid"),
+            1.4,
+            NeighborParams::default(),
+        );
         let mut f = vec![Vector::<D>::zeros(); p.len()];
         let u0 = ff.energy_forces(&p, &mut f);
         assert!(u0 > 0.0);
@@ -123,7 +130,11 @@ mod tests {
                 let um = ff.energy(&p);
                 p.positions[i][a] = x0;
                 let fd = -(up - um) / (2.0 * h);
-                assert!((fd - f[i][a]).abs() < 1e-7, "D={D} alpha={alpha} i={i} a={a}: {fd} vs {}", f[i][a]);
+                assert!(
+                    (fd - f[i][a]).abs() < 1e-7,
+                    "D={D} alpha={alpha} i={i} a={a}: {fd} vs {}",
+                    f[i][a]
+                );
             }
         }
         // Newton's third law: the total force vanishes.
@@ -142,14 +153,21 @@ mod tests {
     #[test]
     fn energy_is_translation_invariant_and_sheared_box_consistent() {
         let mut p = dense_packing::<2>(40, 0.95, 0.3, 9);
-        let mut ff = ForceField::<2>::new(PowerLaw::new(2.0).expect("valid"), 1.4, NeighborParams::default());
+        let mut ff = ForceField::<2>::new(
+            PowerLaw::new(2.0).expect("valid"),
+            1.4,
+            NeighborParams::default(),
+        );
         let u0 = ff.energy(&p);
         for x in &mut p.positions {
             *x += Vector::<2>::new(0.37, -1.91);
         }
         assert!((ff.energy(&p) - u0).abs() < 1e-12 * u0);
         // A strain of 1 is the same periodic system as a strain of 0.
-        p.sim_box = SimBox { box_len: p.sim_box.box_len, strain: 1.3 };
+        p.sim_box = SimBox {
+            box_len: p.sim_box.box_len,
+            strain: 1.3,
+        };
         let u13 = ff.energy(&p);
         p.sim_box.strain = 0.3;
         assert!((ff.energy(&p) - u13).abs() < 1e-12 * u13);

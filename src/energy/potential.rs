@@ -86,10 +86,18 @@ impl PowerLaw {
     pub fn pair(&self, r: f64, sigma: f64) -> PairTerms {
         let delta = 1.0 - r / sigma;
         if delta <= 0.0 {
-            return PairTerms { energy: 0.0, du: 0.0, d2u: 0.0 };
+            return PairTerms {
+                energy: 0.0,
+                du: 0.0,
+                d2u: 0.0,
+            };
         }
         let p1 = self.pow_am1(delta);
-        let p2 = if self.kind == Exponent::Two { 1.0 } else { p1 / delta };
+        let p2 = if self.kind == Exponent::Two {
+            1.0
+        } else {
+            p1 / delta
+        };
         PairTerms {
             energy: delta * p1 / self.alpha,
             du: -p1 / sigma,
@@ -112,11 +120,24 @@ mod tests {
                 let t = u.pair(r, sigma);
                 let fd1 = (u.pair(r + h, sigma).energy - u.pair(r - h, sigma).energy) / (2.0 * h);
                 let fd2 = (u.pair(r + h, sigma).du - u.pair(r - h, sigma).du) / (2.0 * h);
-                assert!((t.du - fd1).abs() < 1e-8 * (1.0 + t.du.abs()), "alpha {alpha} r {r}");
-                assert!((t.d2u - fd2).abs() < 1e-6 * (1.0 + t.d2u.abs()), "alpha {alpha} r {r}");
+                assert!(
+                    (t.du - fd1).abs() < 1e-8 * (1.0 + t.du.abs()),
+                    "alpha {alpha} r {r}"
+                );
+                assert!(
+                    (t.d2u - fd2).abs() < 1e-6 * (1.0 + t.d2u.abs()),
+                    "alpha {alpha} r {r}"
+                );
                 assert_eq!(t.du, u.du(r, sigma));
             }
-            assert_eq!(u.pair(1.2, sigma), PairTerms { energy: 0.0, du: 0.0, d2u: 0.0 });
+            assert_eq!(
+                u.pair(1.2, sigma),
+                PairTerms {
+                    energy: 0.0,
+                    du: 0.0,
+                    d2u: 0.0
+                }
+            );
         }
     }
 

@@ -38,8 +38,9 @@ impl<const D: usize> Observables<D> {
     pub fn measure(packing: &Packing<D>, field: &mut ForceField<D>) -> Self {
         let contacts = find_contacts(packing, field);
         let rattler = rattlers::<D>(packing.len(), &contacts);
-        let backbone: Vec<usize> =
-            (0..contacts.len()).filter(|&k| !rattler[contacts[k].i] && !rattler[contacts[k].j]).collect();
+        let backbone: Vec<usize> = (0..contacts.len())
+            .filter(|&k| !rattler[contacts[k].i] && !rattler[contacts[k].j])
+            .collect();
         let n_nonrattlers = rattler.iter().filter(|&&r| !r).count();
         let mut stress = SMatrix::<f64, D, D>::zeros();
         for &k in &backbone {
@@ -72,13 +73,19 @@ impl<const D: usize> Observables<D> {
     /// The backbone contact network (sorted pairs).
     #[must_use]
     pub fn network(&self) -> ContactNetwork {
-        self.backbone.iter().map(|&k| (self.contacts[k].i as u32, self.contacts[k].j as u32)).collect()
+        self.backbone
+            .iter()
+            .map(|&k| (self.contacts[k].i as u32, self.contacts[k].j as u32))
+            .collect()
     }
 
     /// Indices of rattlers.
     #[must_use]
     pub fn rattler_indices(&self) -> Vec<u32> {
-        (0..self.rattler.len()).filter(|&k| self.rattler[k]).map(|k| k as u32).collect()
+        (0..self.rattler.len())
+            .filter(|&k| self.rattler[k])
+            .map(|k| k as u32)
+            .collect()
     }
 }
 
@@ -94,7 +101,11 @@ mod tests {
     fn check<const D: usize>(alpha: f64) {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
         let p = Packing::<D>::random(bidisperse_diameters(30, 1.4), 0.95, &mut rng);
-        let mut ff = ForceField::<D>::new(PowerLaw::new(alpha).expect("valid"), 1.4, NeighborParams::default());
+        let mut ff = ForceField::<D>::new(
+            PowerLaw::new(alpha).expect("valid"),
+            1.4,
+            NeighborParams::default(),
+        );
         let obs = Observables::measure(&p, &mut ff);
         // Stress over all contacts equals backbone stress only if no rattler
         // overlaps; use the full-contact stress for the derivative check.
@@ -110,7 +121,10 @@ mod tests {
             ff.energy(&q)
         };
         let du_dg = (u_at(h, &mut ff) - u_at(-h, &mut ff)) / (2.0 * h);
-        assert!((du_dg - (-s_all[(0, 1)])).abs() < 1e-7 * (1.0 + du_dg.abs()), "D={D} alpha={alpha}");
+        assert!(
+            (du_dg - (-s_all[(0, 1)])).abs() < 1e-7 * (1.0 + du_dg.abs()),
+            "D={D} alpha={alpha}"
+        );
         let u_at_v = |eps: f64, ff: &mut ForceField<D>| {
             let mut q = p.clone();
             q.scale_to_phi(p.phi() / (1.0 + eps));
@@ -119,7 +133,10 @@ mod tests {
         let ((up, vp), (um, vm)) = (u_at_v(h, &mut ff), u_at_v(-h, &mut ff));
         let p_fd = -(up - um) / (vp - vm);
         let p_all = s_all.trace() / (D as f64 * vol);
-        assert!((p_fd - p_all).abs() < 1e-6 * p_all.abs(), "D={D} alpha={alpha}: {p_fd} vs {p_all}");
+        assert!(
+            (p_fd - p_all).abs() < 1e-6 * p_all.abs(),
+            "D={D} alpha={alpha}: {p_fd} vs {p_all}"
+        );
         assert!(obs.pressure > 0.0);
     }
 

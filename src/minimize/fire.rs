@@ -10,7 +10,20 @@
 //!    1e-10, the energy per particle is still ~1e-17 for alpha = 2.5);
 //!    checked first because a fully separated state also has zero force;
 //! 2. converged: `((1/N) sum_i |f_i|)^2 < force_tol_sq` (1e-32 by default);
-//! 3. the iteration cap `max_iterations`: reported as
+//! 3. the floating-point floor: the criterion of PHYSICS.md 4 asks for a mean
+//!    force of 1e-16, which is at or below what double precision can represent
+//!    for positions of magnitude `L`: moving a particle by one ulp of its
+//!    coordinate (8.9e-16 for coordinates in [4, 8)) changes its force by
+//!    about that much, and every pair force carries a rounding error of
+//!    ~1e-16. Measured at N = 32 in 2D (L = 6.6): FIRE reaches
+//!    `((1/N) sum |f|)^2` of 5e-32 to 1.2e-31 and then only fluctuates. So the
+//!    minimization also stops, as [`MinimizerStatus::PrecisionFloor`], when
+//!    the best value has not halved for `stall_window` iterations while it is
+//!    already below `(floor_factor * eps_mach * L)^2` (5.5e-28 at L = 6.6: far
+//!    below any physically unconverged state, far above the observed floor).
+//!    The best state seen is returned. Both outcomes are recorded per
+//!    minimization, with the value reached;
+//! 4. the iteration cap `max_iterations`: reported as
 //!    [`MinimizerStatus::IterationCap`], never silent.
 
 use crate::energy::ForceField;
@@ -43,6 +56,13 @@ pub struct FireParams {
     pub unjammed_energy_per_particle: f64,
     /// Iteration cap per minimization (default 2,000,000).
     pub max_iterations: u64,
+    /// Iterations without halving the best mean force before the
+    /// floating-point floor is declared (default 500: measured at N = 32, FIRE
+    /// reaches the floor in a few hundred iterations and then only fluctuates).
+    pub stall_window: u64,
+    /// The floor may only be declared below `(floor_factor eps_mach L)^2`
+    /// (default 16).
+    pub floor_factor: f64,
 }
 
 impl Default for FireParams {
@@ -59,6 +79,8 @@ impl Default for FireParams {
             force_tol_sq: 1e-32,
             unjammed_energy_per_particle: 1e-30,
             max_iterations: 2_000_000,
+            stall_window: 500,
+            floor_factor: 16.0,
         }
     }
 }
@@ -75,17 +97,24 @@ impl FireParams {
             ("alpha_start", self.alpha_start),
             ("f_alpha", self.f_alpha),
             ("force_tol_sq", self.force_tol_sq),
-            ("unjammed_energy_per_particle", self.unjammed_energy_per_particle),
+            (
+                "unjammed_energy_per_particle",
+                self.unjammed_energy_per_particle,
+            ),
+            ("floor_factor", self.floor_factor),
         ];
         for (name, v) in pos {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("fire.{name} must be a positive finite number, got {v}"));
+                return Err(format!(
+                    "fire.{name} must be a positive finite number, got {v}"
+                ));
             }
         }
         if self.dt_min > self.dt_start || self.dt_start > self.dt_max {
             return Err("fire time steps must satisfy dt_min <= dt_start <= dt_max".into());
         }
-        if self.f_inc <= 1.0 || self.f_dec >= 1.0 || self.f_alpha >= 1.0 || self.alpha_start >= 1.0 {
+        if self.f_inc <= 1.0 || self.f_dec >= 1.0 || self.f_alpha >= 1.0 || self.alpha_start >= 1.0
+        {
             return Err("fire needs f_inc > 1 and f_dec, f_alpha, alpha_start < 1".into());
         }
         if self.max_iterations == 0 {
@@ -102,6 +131,9 @@ pub enum MinimizerStatus {
     Converged,
     /// The energy per particle fell below the unjammed threshold.
     Unjammed,
+    /// The force stopped decreasing at the floating-point floor (below
+    /// `(floor_factor eps_mach L)^2`, see the module docs).
+    PrecisionFloor,
     /// The iteration cap was reached first.
     IterationCap,
 }
@@ -126,7 +158,11 @@ fn mean_force_sq<const D: usize>(forces: &[Vector<D>]) -> f64 {
 }
 
 /// Minimizes the energy of `packing` at fixed box, in place, from rest.
-pub fn minimize<const D: usize>(packing: &mut Packing<D>, field: &mut ForceField<D>, params: &FireParams) -> FireReport {
+pub fn minimize<const D: usize>(
+    packing: &mut Packing<D>,
+    field: &mut ForceField<D>,
+    params: &FireParams,
+) -> FireReport {
     let n = packing.len();
     let mut v = vec![Vector::<D>::zeros(); n];
     let mut f = vec![Vector::<D>::zeros(); n];
@@ -136,19 +172,46 @@ pub fn minimize<const D: usize>(packing: &mut Packing<D>, field: &mut ForceField
     let mut n_positive = 0u32;
     let unjammed = params.unjammed_energy_per_particle * n as f64;
     let mut iterations = 0u64;
+    let floor = (params.floor_factor * f64::EPSILON * packing.sim_box.box_len).powi(2);
+    // Best state so far, and the iteration at which the best value last halved.
+    let mut best = (f64::INFINITY, 0.0, Vec::new());
+    let mut last_halving = 0u64;
     loop {
         let fsq = mean_force_sq(&f);
+        if fsq < best.0 {
+            if fsq < 0.5 * best.0 {
+                last_halving = iterations;
+            }
+            if fsq < floor {
+                best = (fsq, energy, packing.positions.clone());
+            } else {
+                best.0 = fsq;
+            }
+        }
         let status = if energy < unjammed {
             Some(MinimizerStatus::Unjammed)
         } else if fsq < params.force_tol_sq {
             Some(MinimizerStatus::Converged)
+        } else if best.0 < floor && iterations - last_halving >= params.stall_window {
+            packing.positions = std::mem::take(&mut best.2);
+            return FireReport {
+                status: MinimizerStatus::PrecisionFloor,
+                iterations,
+                energy: best.1,
+                mean_force_sq: best.0,
+            };
         } else if iterations >= params.max_iterations {
             Some(MinimizerStatus::IterationCap)
         } else {
             None
         };
         if let Some(status) = status {
-            return FireReport { status, iterations, energy, mean_force_sq: fsq };
+            return FireReport {
+                status,
+                iterations,
+                energy,
+                mean_force_sq: fsq,
+            };
         }
         let power: f64 = f.iter().zip(&v).map(|(f, v)| f.dot(v)).sum();
         if power > 0.0 {
@@ -200,7 +263,11 @@ mod tests {
             diameters: vec![1.0, 1.0],
             sim_box: SimBox::new(10.0),
         };
-        let mut ff = ForceField::new(PowerLaw::new(2.0).expect("valid"), 1.0, NeighborParams::default());
+        let mut ff = ForceField::new(
+            PowerLaw::new(2.0).expect("valid"),
+            1.0,
+            NeighborParams::default(),
+        );
         let r = minimize(&mut p, &mut ff, &FireParams::default());
         assert_eq!(r.status, MinimizerStatus::Unjammed);
         assert!((p.positions[1] - p.positions[0]).norm() >= 1.0 - 1e-14);
@@ -209,11 +276,21 @@ mod tests {
             diameters: vec![1.0, 1.0],
             sim_box: SimBox::new(10.0),
         };
-        let capped = FireParams { max_iterations: 3, ..FireParams::default() };
+        let capped = FireParams {
+            max_iterations: 3,
+            ..FireParams::default()
+        };
         let r = minimize(&mut q, &mut ff, &capped);
         assert_eq!(r.status, MinimizerStatus::IterationCap);
         assert_eq!(r.iterations, 3);
         assert!(FireParams::default().validate().is_ok());
-        assert!(FireParams { f_dec: 1.5, ..FireParams::default() }.validate().is_err());
+        assert!(
+            FireParams {
+                f_dec: 1.5,
+                ..FireParams::default()
+            }
+            .validate()
+            .is_err()
+        );
     }
 }

@@ -49,6 +49,8 @@ pub(crate) fn state(k: u32) -> PackingState {
         rattlers: vec![4, 11],
         mean_force_sq: 5e-324 + kf,
         minimizer_status: MinimizerStatus::Converged as i32,
+        window_missed: true,
+        targets_skipped: 2 + k,
     }
 }
 
@@ -106,6 +108,8 @@ pub(crate) fn all() -> Vec<Message> {
             unjammed_energy_per_particle: 1e-20,
             max_iterations: 10_000_000,
             neighbor_skin_permille: 300,
+            stall_window: 500,
+            floor_factor: 16.0,
         }),
         bracket_rel_width: 1e-3,
         numeric_dgamma: 1e-7,
@@ -163,7 +167,7 @@ pub(crate) fn all() -> Vec<Message> {
         max_nonaffine_displacement: 9e-4,
         history_rel_width: vec![0.5, 0.25, 0.125],
         history_max_displacement: vec![0.1, 0.01, 1e-3],
-        history_pressure_jump: vec![0.1 + 0.2, 5e-324, -0.0],
+        history_phi_jump: vec![0.1 + 0.2, 5e-324, -0.0],
     };
     let end = RunEnd {
         status: RunStatus::CompletedWithWarnings as i32,

@@ -84,7 +84,9 @@ impl<const D: usize> NeighborList<D> {
     }
 
     fn is_valid(&self, positions: &[Vector<D>], sim_box: &SimBox<D>) -> bool {
-        let Some(b) = self.built_box else { return false };
+        let Some(b) = self.built_box else {
+            return false;
+        };
         if b != *sim_box || positions.len() != self.built_positions.len() {
             return false;
         }
@@ -106,14 +108,22 @@ impl<const D: usize> NeighborList<D> {
         let l = sim_box.box_len;
         let mut ncell = [1usize; D];
         for (a, n) in ncell.iter_mut().enumerate() {
-            let width = if a == 0 { (1.0 + sim_box.reduced_strain().abs()) * range } else { range };
+            let width = if a == 0 {
+                (1.0 + sim_box.reduced_strain().abs()) * range
+            } else {
+                range
+            };
             *n = (l / width).floor() as usize;
         }
         let n = positions.len();
         if ncell.iter().any(|&c| c < 3) {
             for i in 0..n {
                 for j in (i + 1)..n {
-                    if sim_box.min_image(positions[i] - positions[j]).norm_squared() < range_sq {
+                    if sim_box
+                        .min_image(positions[i] - positions[j])
+                        .norm_squared()
+                        < range_sq
+                    {
                         self.pairs.push([i as u32, j as u32]);
                     }
                 }
@@ -172,7 +182,12 @@ impl<const D: usize> NeighborList<D> {
                 let k = flat(&c);
                 for &j in &members[start[k]..start[k + 1]] {
                     let j = j as usize;
-                    if j > i && sim_box.min_image(positions[i] - positions[j]).norm_squared() < range_sq {
+                    if j > i
+                        && sim_box
+                            .min_image(positions[i] - positions[j])
+                            .norm_squared()
+                            < range_sq
+                    {
                         self.pairs.push([i as u32, j as u32]);
                     }
                 }
@@ -201,8 +216,9 @@ mod tests {
     fn check<const D: usize>(n: usize, l: f64, strain: f64, seed: u64) {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let b = SimBox::<D> { box_len: l, strain };
-        let x: Vec<Vector<D>> =
-            (0..n).map(|_| Vector::<D>::from_fn(|_, _| rng.random_range(-l..2.0 * l))).collect();
+        let x: Vec<Vector<D>> = (0..n)
+            .map(|_| Vector::<D>::from_fn(|_, _| rng.random_range(-l..2.0 * l)))
+            .collect();
         let mut nl = NeighborList::<D>::new(1.4, NeighborParams::default());
         assert!(nl.update(&x, &b));
         let mut got = nl.pairs().to_vec();
@@ -210,7 +226,13 @@ mod tests {
         assert_eq!(got, brute(&x, &b, 1.7), "D={D} n={n} L={l} strain={strain}");
         // No rebuild without motion; a rebuild after a strain change.
         assert!(!nl.update(&x, &b));
-        assert!(nl.update(&x, &SimBox { box_len: l, strain: strain + 1e-12 }));
+        assert!(nl.update(
+            &x,
+            &SimBox {
+                box_len: l,
+                strain: strain + 1e-12
+            }
+        ));
     }
 
     #[test]

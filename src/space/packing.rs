@@ -20,7 +20,9 @@ pub struct Packing<const D: usize> {
 /// half large (`size_ratio`, 1.4 by default in the protocol).
 #[must_use]
 pub fn bidisperse_diameters(n: usize, size_ratio: f64) -> Vec<f64> {
-    (0..n).map(|i| if i < n / 2 { 1.0 } else { size_ratio }).collect()
+    (0..n)
+        .map(|i| if i < n / 2 { 1.0 } else { size_ratio })
+        .collect()
 }
 
 impl<const D: usize> Packing<D> {
@@ -62,7 +64,11 @@ impl<const D: usize> Packing<D> {
         let positions = (0..diameters.len())
             .map(|_| Vector::<D>::from_fn(|_, _| rng.random::<f64>() * box_len))
             .collect();
-        Self { positions, diameters, sim_box: SimBox::new(box_len) }
+        Self {
+            positions,
+            diameters,
+            sim_box: SimBox::new(box_len),
+        }
     }
 
     /// Affinely rescales box and positions to packing fraction `phi`.
@@ -86,7 +92,10 @@ impl<const D: usize> Packing<D> {
     /// Positions mapped into the primary cell (for output and display).
     #[must_use]
     pub fn wrapped_positions(&self) -> Vec<Vector<D>> {
-        self.positions.iter().map(|x| self.sim_box.wrap(*x)).collect()
+        self.positions
+            .iter()
+            .map(|x| self.sim_box.wrap(*x))
+            .collect()
     }
 }
 

@@ -28,7 +28,10 @@ impl<const D: usize> SimBox<D> {
     /// An unsheared box of side `box_len`.
     #[must_use]
     pub fn new(box_len: f64) -> Self {
-        Self { box_len, strain: 0.0 }
+        Self {
+            box_len,
+            strain: 0.0,
+        }
     }
 
     /// Box volume `L^D`.
@@ -128,9 +131,13 @@ mod tests {
         use rand::{RngExt, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         for &strain in &[0.0, 0.1, -0.3, 0.5, -0.5, 0.9, 1.0, 1.7, -2.4, 13.2] {
-            let b = SimBox::<2> { box_len: 5.0, strain };
+            let b = SimBox::<2> {
+                box_len: 5.0,
+                strain,
+            };
             for _ in 0..2000 {
-                let d = Vector::<2>::new(rng.random_range(-12.0..12.0), rng.random_range(-12.0..12.0));
+                let d =
+                    Vector::<2>::new(rng.random_range(-12.0..12.0), rng.random_range(-12.0..12.0));
                 let m = b.min_image(d);
                 let e = brute(&b, d);
                 // Separations shorter than L/2 are the ones interactions use; for
@@ -141,7 +148,10 @@ mod tests {
                 // Always a lattice-equivalent vector.
                 assert!(m.norm() <= d.norm() + 1e-12 || e.norm() <= m.norm());
             }
-            let b3 = SimBox::<3> { box_len: 4.0, strain };
+            let b3 = SimBox::<3> {
+                box_len: 4.0,
+                strain,
+            };
             for _ in 0..500 {
                 let d = Vector::<3>::new(
                     rng.random_range(-9.0..9.0),
@@ -158,15 +168,24 @@ mod tests {
 
     #[test]
     fn unit_strain_is_equivalent_to_zero() {
-        let a = SimBox::<2> { box_len: 3.0, strain: 0.2 };
-        let b = SimBox::<2> { box_len: 3.0, strain: 1.2 };
+        let a = SimBox::<2> {
+            box_len: 3.0,
+            strain: 0.2,
+        };
+        let b = SimBox::<2> {
+            box_len: 3.0,
+            strain: 1.2,
+        };
         let d = Vector::<2>::new(1.3, 2.6);
         assert!((a.min_image(d) - b.min_image(d)).norm() < 1e-12);
     }
 
     #[test]
     fn wrap_is_an_image_and_in_the_cell() {
-        let b = SimBox::<2> { box_len: 2.0, strain: 0.37 };
+        let b = SimBox::<2> {
+            box_len: 2.0,
+            strain: 0.37,
+        };
         let x = Vector::<2>::new(-3.1, 5.3);
         let w = b.wrap(x);
         assert!((0.0..2.0).contains(&w[0]) && (0.0..2.0).contains(&w[1]));

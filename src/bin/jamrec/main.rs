@@ -1,0 +1,81 @@
+//! `jamrec`: compress jammed packings and measure their moduli.
+//!
+//! Exit codes: 0 success; 1 the run failed (a minimization or protocol
+//! failure, an I/O error while writing); 2 bad input (invalid flags or
+//! values, malformed config or packing file, an output that exists without
+//! `--force`, overlapping output paths). Errors are one line on stderr.
+
+mod config;
+mod moduli_cmd;
+mod progress;
+mod run_cmd;
+mod table;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Jammed soft-sphere packings: the compression protocol above jamming onset,
+/// exact shear and bulk moduli, and typed recordings of every step.
+#[derive(Debug, Parser)]
+#[command(name = "jamrec", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Compress a random bidisperse packing from jamming onset through a
+    /// ladder of target pressures; print the table of accepted states.
+    Run(Box<run_cmd::RunArgs>),
+    /// Contacts, rattlers, stress, pressure and moduli of a packing file.
+    Moduli(moduli_cmd::ModuliArgs),
+}
+
+/// An error with the exit code it maps to.
+#[derive(Debug)]
+pub struct Failure {
+    code: u8,
+    error: anyhow::Error,
+}
+
+impl Failure {
+    /// Bad input: exit code 2.
+    pub fn input(error: impl Into<anyhow::Error>) -> Self {
+        Self {
+            code: 2,
+            error: error.into(),
+        }
+    }
+    /// A failed run: exit code 1.
+    pub fn run(error: impl Into<anyhow::Error>) -> Self {
+        Self {
+            code: 1,
+            error: error.into(),
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    // A plain `jamrec` is `jamrec run` on its defaults.
+    let command = match cli.command {
+        Some(c) => c,
+        None => match Cli::parse_from(["jamrec", "run"]).command {
+            Some(c) => c,
+            None => return ExitCode::from(2),
+        },
+    };
+    let result = match command {
+        Command::Run(args) => run_cmd::run(*args),
+        Command::Moduli(args) => moduli_cmd::run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(f) => {
+            eprintln!("error: {:#}", f.error);
+            ExitCode::from(f.code)
+        }
+    }
+}

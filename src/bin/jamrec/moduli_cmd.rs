@@ -1,0 +1,78 @@
+//! `jamrec moduli PACKING.json`.
+
+use std::path::PathBuf;
+
+use clap::Args;
+use jamrec::elastic::measure_packing;
+use jamrec::minimize::FireParams;
+use jamrec::packing_file;
+
+use crate::Failure;
+
+/// Flags of `jamrec moduli`.
+#[derive(Debug, Args)]
+pub struct ModuliArgs {
+    /// Packing file: {"dim", "alpha", "box_length", "strain" (optional),
+    /// "diameters": [...], "positions": [[x, y(, z)], ...]} in sigma_s units
+    packing: PathBuf,
+    /// Print JSON instead of the human report
+    #[arg(long)]
+    json: bool,
+    /// Skip the numerical G (strain steps with re-minimization)
+    #[arg(long)]
+    no_numeric: bool,
+    /// Strain step of the numerical G [default: 1e-9]
+    #[arg(long)]
+    dgamma: Option<f64>,
+}
+
+pub fn run(args: ModuliArgs) -> Result<(), Failure> {
+    let file = packing_file::load(&args.packing).map_err(Failure::input)?;
+    let dgamma = args.dgamma.unwrap_or(1e-9);
+    if !(dgamma.is_finite() && dgamma > 0.0) {
+        return Err(Failure::input(anyhow::anyhow!(
+            "--dgamma must be a positive finite number, got {dgamma}"
+        )));
+    }
+    let numeric = (!args.no_numeric).then_some(dgamma);
+    let fire = FireParams::default();
+    let report = match file.dim {
+        2 => measure_packing::<2>(&file.to_packing::<2>(), file.alpha, &fire, numeric),
+        _ => measure_packing::<3>(&file.to_packing::<3>(), file.alpha, &fire, numeric),
+    };
+    if args.json {
+        let text = serde_json::to_string_pretty(&report).map_err(Failure::run)?;
+        println!("{text}");
+        return Ok(());
+    }
+    println!(
+        "packing {} ({}D, N = {}, alpha = {})",
+        args.packing.display(),
+        file.dim,
+        report.n,
+        file.alpha
+    );
+    println!("phi                    {:.12}", report.phi);
+    println!("contacts (all)         {}", report.n_contacts_all);
+    println!("rattlers               {}", report.n_rattlers);
+    println!("N' (non-rattlers)      {}", report.n_nonrattlers);
+    println!("N_c (backbone)         {}", report.n_contacts);
+    println!("N_c - N_c^0            {}", report.excess_contacts);
+    println!("energy                 {:.12e}", report.energy);
+    println!("stress (row-major)     {:?}", report.stress);
+    println!("pressure P             {:.12e}", report.pressure);
+    println!("shear stress Sigma     {:.12e}", report.shear_stress);
+    println!("G = G_a - G_n          {:.12e}", report.g);
+    println!("G_a                    {:.12e}", report.g_affine);
+    println!("G_n                    {:.12e}", report.g_nonaffine);
+    match report.g_numeric {
+        Some(g) => println!("G numeric (dgamma {dgamma:e}) {g:.12e}"),
+        None => println!("G numeric              (skipped)"),
+    }
+    println!("B                      {:.12e}", report.bulk);
+    println!(
+        "solver                 {} {}",
+        report.solver, report.solver_note
+    );
+    Ok(())
+}

@@ -1,0 +1,204 @@
+//! The packing file of `jamrec moduli PACKING.json`: one packing as JSON,
+//! the layout of the entries of the reference packings,
+//!
+//! ```json
+//! {"dim": 2, "alpha": 2.0, "box_length": 9.3, "strain": 0.0,
+//!  "diameters": [1.0, 1.4], "positions": [[0.1, 2.0], [3.5, 4.2]]}
+//! ```
+//!
+//! Units of PHYSICS.md 1 (lengths in `sigma_s`). `strain` is the Lees-Edwards
+//! strain `gamma` and may be omitted (0). Positions need not be wrapped into
+//! the box: the minimum image is applied to every separation. Keys other than
+//! these (such as the `reference` object of the reference packings) are
+//! ignored.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::space::{Packing, SimBox, Vector};
+
+/// One packing as stored in a packing file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PackingFile {
+    /// Dimension `d`: 2 (disks) or 3 (spheres).
+    pub dim: usize,
+    /// Exponent `alpha >= 2` of the pair potential `U = (1/alpha) delta^alpha`.
+    pub alpha: f64,
+    /// Side `L` of the square / cubic periodic box (units of sigma_s).
+    pub box_length: f64,
+    /// Lees-Edwards shear strain `gamma` (default 0).
+    #[serde(default)]
+    pub strain: f64,
+    /// Diameters `sigma_i` (units of sigma_s), one per particle.
+    pub diameters: Vec<f64>,
+    /// Positions `x_i`, each with `dim` components (units of sigma_s).
+    pub positions: Vec<Vec<f64>>,
+}
+
+/// Why a packing file could not be used. Each message is one lower-case line
+/// naming the file and the problem.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum PackingFileError {
+    /// The file could not be read.
+    #[error("cannot read packing file {}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// The file is not JSON of the expected shape (syntax, missing key, type).
+    #[error("packing file {} is not a valid packing: {source}", path.display())]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// The underlying error (carries line and column).
+        source: serde_json::Error,
+    },
+    /// The file parses but describes no valid packing ([`PackingFile::validate`]).
+    #[error("packing file {} is invalid: {reason}", path.display())]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong, e.g. `position 3 has 2 components, expected 3`.
+        reason: String,
+    },
+}
+
+/// Reads, parses and validates a packing file.
+pub fn load(path: &Path) -> Result<PackingFile, PackingFileError> {
+    let text = std::fs::read_to_string(path).map_err(|source| PackingFileError::Io {
+        path: path.into(),
+        source,
+    })?;
+    parse(&text, path)
+}
+
+/// Parses and validates the text of a packing file; `path` only names it in
+/// errors.
+pub fn parse(text: &str, path: &Path) -> Result<PackingFile, PackingFileError> {
+    let file: PackingFile =
+        serde_json::from_str(text).map_err(|source| PackingFileError::Json {
+            path: path.into(),
+            source,
+        })?;
+    file.validate()
+        .map_err(|reason| PackingFileError::Invalid {
+            path: path.into(),
+            reason,
+        })?;
+    Ok(file)
+}
+
+impl PackingFile {
+    /// The file form of a packing with exponent `alpha` (positions as stored,
+    /// unwrapped).
+    #[must_use]
+    pub fn from_packing<const D: usize>(packing: &Packing<D>, alpha: f64) -> Self {
+        Self {
+            dim: D,
+            alpha,
+            box_length: packing.sim_box.box_len,
+            strain: packing.sim_box.strain,
+            diameters: packing.diameters.clone(),
+            positions: packing
+                .positions
+                .iter()
+                .map(|x| x.iter().copied().collect())
+                .collect(),
+        }
+    }
+
+    /// Checks the packing: `dim` is 2 or 3; at least 2 particles, as many
+    /// diameters as positions; every position has `dim` finite components;
+    /// diameters positive and finite; `box_length` finite and larger than
+    /// twice the largest diameter (so every interacting pair has a unique
+    /// minimum image); `alpha` finite and `>= 2`; `strain` finite. Returns
+    /// the first problem found, in lower case.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.dim != 2 && self.dim != 3 {
+            return Err(format!("dim must be 2 or 3, got {}", self.dim));
+        }
+        if !(self.alpha.is_finite() && self.alpha >= 2.0) {
+            return Err(format!(
+                "alpha must be a finite number >= 2, got {}",
+                self.alpha
+            ));
+        }
+        if !self.strain.is_finite() {
+            return Err(format!("strain must be finite, got {}", self.strain));
+        }
+        if self.diameters.len() != self.positions.len() {
+            return Err(format!(
+                "{} diameters but {} positions: need one diameter per particle",
+                self.diameters.len(),
+                self.positions.len()
+            ));
+        }
+        if self.positions.len() < 2 {
+            return Err(format!(
+                "need at least 2 particles, got {}",
+                self.positions.len()
+            ));
+        }
+        if let Some((i, s)) = self
+            .diameters
+            .iter()
+            .enumerate()
+            .find(|(_, s)| !(s.is_finite() && **s > 0.0))
+        {
+            return Err(format!("diameter {i} must be positive and finite, got {s}"));
+        }
+        for (i, x) in self.positions.iter().enumerate() {
+            if x.len() != self.dim {
+                return Err(format!(
+                    "position {i} has {} components, expected {}",
+                    x.len(),
+                    self.dim
+                ));
+            }
+            if let Some(v) = x.iter().find(|v| !v.is_finite()) {
+                return Err(format!("position {i} has a non-finite component {v}"));
+            }
+        }
+        let largest = self.diameters.iter().copied().fold(0.0, f64::max);
+        if !(self.box_length.is_finite() && self.box_length > 2.0 * largest) {
+            return Err(format!(
+                "box_length must be finite and larger than twice the largest diameter ({largest}), got {}",
+                self.box_length
+            ));
+        }
+        Ok(())
+    }
+
+    /// The packing in dimension `D`.
+    ///
+    /// # Panics
+    /// If `D != self.dim` or a position has fewer than `D` components (both
+    /// excluded by [`validate`](Self::validate), which [`load`] runs).
+    #[must_use]
+    pub fn to_packing<const D: usize>(&self) -> Packing<D> {
+        assert_eq!(
+            self.dim, D,
+            "packing file has dim {}, requested {D}",
+            self.dim
+        );
+        Packing {
+            positions: self
+                .positions
+                .iter()
+                .map(|x| Vector::<D>::from_fn(|a, _| x[a]))
+                .collect(),
+            diameters: self.diameters.clone(),
+            sim_box: SimBox {
+                box_len: self.box_length,
+                strain: self.strain,
+            },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,193 @@
+//! Bracketing contact-network changes in target pressure (PHYSICS.md 6).
+//!
+//! Between two consecutive accepted ladder states whose networks differ, the
+//! target pressure is bisected geometrically (`P_mid = sqrt(P_lo P_hi)`: the
+//! ladder is log-spaced), always compressing from the lower end, keeping as
+//! the lower end the states whose network equals the lower end's. It stops
+//! when `(P_hi - P_lo) / P_lo <= bracket_rel_width` (default 1e-4). If the
+//! upper end's network still differs from the ladder state's, the next change
+//! is bracketed from there, until the ladder state's network is reached.
+//! When a midpoint target falls into an upward jump of `P(phi)` (an
+//! instability), the bracket ends on the two states of the jump, which are a
+//! few ulps of phi apart; its relative width in P is then finite.
+
+use std::time::Instant;
+
+use super::ProtocolError;
+use super::compress::{Aim, Search, predicted_dphi, reach_target, secant};
+use super::context::Context;
+use super::messages::{StateLabel, displacements, flat, max_norm, packing_state};
+use super::trial::Trial;
+use crate::msg;
+
+/// A state with the target it was accepted at and the step clock at acceptance.
+#[derive(Clone, Debug)]
+pub struct Anchored<const D: usize> {
+    /// The state.
+    pub trial: Trial<D>,
+    /// Its target pressure.
+    pub target: f64,
+    /// Step clock at acceptance.
+    pub step: u64,
+}
+
+/// Brackets every change between ladder states `lo` (index `from`) and `hi`
+/// (index `to`) and emits one `ContactChange` per change. Returns how many.
+pub fn bracket_interval<const D: usize>(
+    ctx: &mut Context<'_, D>,
+    lo: &Anchored<D>,
+    hi: &Anchored<D>,
+    from: u64,
+    to: u64,
+    change_index: &mut u64,
+) -> Result<u64, ProtocolError> {
+    let t0 = Instant::now();
+    let width = ctx.params.protocol.bracket_rel_width;
+    let goal = hi.trial.network();
+    let mut start = lo.clone();
+    let mut found = 0u64;
+    while start.trial.network() != goal
+        && found < u64::from(ctx.params.protocol.max_changes_per_interval)
+    {
+        let net_a = start.trial.network();
+        let (mut a, mut b) = (start.clone(), hi.clone());
+        let (mut hist_w, mut hist_d, mut hist_phi) = (Vec::new(), Vec::new(), Vec::new());
+        let mut steps = 0u32;
+        while (b.trial.pressure() - a.trial.pressure()) / a.trial.pressure() > width && steps < 200
+        {
+            let mid = (a.target * b.target).sqrt();
+            let pa = (a.trial.phi(), a.trial.pressure());
+            let pb = (b.trial.phi(), b.trial.pressure());
+            let gap = pb.0 - pa.0;
+            let dphi = predicted_dphi(pa.1, mid, secant(pa, pb), gap.max(0.0), 0.5 * gap.abs());
+            let aim = Aim {
+                target: mid,
+                dphi,
+                phase: msg::Phase::Bracket,
+                target_index: *change_index as u32,
+            };
+            let jumped = match reach_target(ctx, &a.trial, aim)? {
+                Search::Accepted(r) => {
+                    let next = Anchored {
+                        trial: r.accepted,
+                        target: mid,
+                        step: r.step,
+                    };
+                    if next.trial.network() == net_a {
+                        a = next;
+                    } else {
+                        b = next;
+                    }
+                    false
+                }
+                // P jumps over the window at this phi: the bracket is as narrow
+                // in phi as floating point allows; end it on the jump.
+                Search::Jump { below, above, step } => {
+                    let below_step = step.saturating_sub(1);
+                    a = Anchored {
+                        trial: below,
+                        target: mid,
+                        step: below_step,
+                    };
+                    b = Anchored {
+                        trial: above,
+                        target: mid,
+                        step,
+                    };
+                    true
+                }
+            };
+            steps += 1;
+            let (_, nonaffine) = displacements(&a.trial.packing, &b.trial.packing);
+            hist_w.push((b.trial.pressure() - a.trial.pressure()) / a.trial.pressure());
+            hist_d.push(max_norm(&nonaffine));
+            hist_phi.push((b.trial.phi() - a.trial.phi()) / a.trial.phi());
+            if jumped {
+                break;
+            }
+        }
+        emit_change(
+            ctx,
+            &a,
+            &b,
+            from,
+            to,
+            *change_index,
+            steps,
+            (hist_w, hist_d, hist_phi),
+        )?;
+        *change_index += 1;
+        found += 1;
+        start = b;
+    }
+    ctx.counters.bracket_time += t0.elapsed();
+    Ok(found)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn emit_change<const D: usize>(
+    ctx: &mut Context<'_, D>,
+    a: &Anchored<D>,
+    b: &Anchored<D>,
+    from: u64,
+    to: u64,
+    index: u64,
+    steps: u32,
+    history: (Vec<f64>, Vec<f64>, Vec<f64>),
+) -> Result<(), ProtocolError> {
+    let label = |x: &Anchored<D>| StateLabel {
+        state_index: from,
+        step: x.step,
+        phase: msg::Phase::Bracket,
+        target_index: index as u32,
+        pressure_target: x.target,
+    };
+    let (la, lb) = (label(a), label(b));
+    let (na, nb) = (a.trial.network(), b.trial.network());
+    let added: Vec<(u32, u32)> = nb
+        .iter()
+        .filter(|p| na.binary_search(p).is_err())
+        .copied()
+        .collect();
+    let removed: Vec<(u32, u32)> = na
+        .iter()
+        .filter(|p| nb.binary_search(p).is_err())
+        .copied()
+        .collect();
+    let (ra, rb) = (&a.trial.obs.rattler, &b.trial.obs.rattler);
+    let entered = (0..ra.len())
+        .filter(|&k| !ra[k] && rb[k])
+        .map(|k| k as u32)
+        .collect();
+    let left = (0..ra.len())
+        .filter(|&k| ra[k] && !rb[k])
+        .map(|k| k as u32)
+        .collect();
+    let (total, nonaffine) = displacements(&a.trial.packing, &b.trial.packing);
+    let lower_moduli = ctx.moduli(&a.trial, la);
+    let upper_moduli = ctx.moduli(&b.trial, lb);
+    let change = msg::ContactChange {
+        change_index: index,
+        from_state_index: from,
+        to_state_index: to,
+        lower: Some(packing_state(&a.trial, la)),
+        upper: Some(packing_state(&b.trial, lb)),
+        lower_moduli: Some(lower_moduli),
+        upper_moduli: Some(upper_moduli),
+        added_i: added.iter().map(|p| p.0).collect(),
+        added_j: added.iter().map(|p| p.1).collect(),
+        removed_i: removed.iter().map(|p| p.0).collect(),
+        removed_j: removed.iter().map(|p| p.1).collect(),
+        rattlers_entered: entered,
+        rattlers_left: left,
+        relative_width: (b.trial.pressure() - a.trial.pressure()) / a.trial.pressure(),
+        bisection_steps: steps,
+        max_displacement: max_norm(&total),
+        max_nonaffine_displacement: max_norm(&nonaffine),
+        displacement: flat(&total),
+        history_rel_width: history.0,
+        history_max_displacement: history.1,
+        history_phi_jump: history.2,
+    };
+    ctx.emit(change)
+}

@@ -1,0 +1,159 @@
+//! Reaching one target pressure by compression (PHYSICS.md 5.2-5.4):
+//! while `P <= P_t` compress by `dphi` and minimize; on `P >= (1 + zeta) P_t`
+//! go back to the last state below, halve `dphi` and compress again; accept
+//! when `P_t < P < (1 + zeta) P_t`. Every step is emitted.
+//!
+//! Discontinuities: at a mechanical instability `P(phi)` can jump upwards
+//! across the whole acceptance window. The halving then ends with a step of
+//! a few ulps of phi (`dphi < 16 eps_mach phi`) that still jumps from below
+//! the target to above the window: no state on this path has P in the
+//! window. The search then returns both states of the jump
+//! ([`Search::Jump`]) instead of halving forever; the caller decides (the
+//! ladder accepts the state above and flags it, a bracket ends on it).
+
+use super::context::Context;
+use super::messages::status_code;
+use super::{ProtocolError, Trial};
+use crate::msg;
+
+/// Where a search runs and what it aims at.
+#[derive(Clone, Copy, Debug)]
+pub struct Aim {
+    /// Target pressure `P_t`.
+    pub target: f64,
+    /// First step in packing fraction.
+    pub dphi: f64,
+    /// Phase label of the emitted steps.
+    pub phase: msg::Phase,
+    /// Target index label of the emitted steps.
+    pub target_index: u32,
+}
+
+/// Result of a search.
+#[derive(Clone, Debug)]
+pub struct Reached<const D: usize> {
+    /// The accepted state.
+    pub accepted: Trial<D>,
+    /// The last overshooting state's `(phi, P)`, if any (used for a slope).
+    pub last_overshoot: Option<(f64, f64)>,
+    /// Step clock value of the accepting step.
+    pub step: u64,
+}
+
+/// How a search ended.
+#[derive(Clone, Debug)]
+pub enum Search<const D: usize> {
+    /// The target was accepted.
+    Accepted(Reached<D>),
+    /// `P(phi)` jumps over the acceptance window between these two states,
+    /// a few ulps of phi apart.
+    Jump {
+        /// Last state below the target.
+        below: Trial<D>,
+        /// First state above the window.
+        above: Trial<D>,
+        /// Step clock of `above`.
+        step: u64,
+    },
+}
+
+/// Compresses from `from` (which must have `P <= P_t`) until the target is
+/// accepted or a jump over the window is found.
+pub fn reach_target<const D: usize>(
+    ctx: &mut Context<'_, D>,
+    from: &Trial<D>,
+    aim: Aim,
+) -> Result<Search<D>, ProtocolError> {
+    let zeta = ctx.params.protocol.zeta;
+    let upper = (1.0 + zeta) * aim.target;
+    let mut below = from.clone();
+    let mut dphi = aim.dphi;
+    let mut last_overshoot = None;
+    for _ in 0..ctx.params.protocol.max_steps_per_target {
+        let phi0 = below.phi();
+        let phi = phi0 + dphi;
+        if phi <= phi0 {
+            return Err(ProtocolError::Resolution {
+                target: aim.target,
+                phi: phi0,
+                dphi,
+            });
+        }
+        let finest = dphi < 16.0 * f64::EPSILON * phi0;
+        let mut packing = below.packing.clone();
+        packing.scale_to_phi(phi);
+        let trial = ctx.relax(packing)?;
+        let p = trial.pressure();
+        let outcome = if p > aim.target && p < upper {
+            msg::StepOutcome::Accepted
+        } else if p <= aim.target {
+            msg::StepOutcome::Below
+        } else {
+            msg::StepOutcome::Overshoot
+        };
+        let step = ctx.next_step();
+        ctx.emit(msg::CompressionStep {
+            step,
+            phase: aim.phase as i32,
+            target_index: aim.target_index,
+            pressure_target: aim.target,
+            phi: trial.phi(),
+            dphi,
+            pressure: p,
+            energy: trial.obs.energy,
+            outcome: outcome as i32,
+            minimizer_status: status_code(trial.report.status),
+            fire_iterations: trial.report.iterations,
+            mean_force_sq: trial.report.mean_force_sq,
+            n_contacts_all: trial.obs.contacts.len() as u32,
+            box_len: trial.packing.sim_box.box_len,
+        })?;
+        match outcome {
+            msg::StepOutcome::Accepted => {
+                return Ok(Search::Accepted(Reached {
+                    accepted: trial,
+                    last_overshoot,
+                    step,
+                }));
+            }
+            msg::StepOutcome::Below => below = trial,
+            _ if finest => {
+                return Ok(Search::Jump {
+                    below,
+                    above: trial,
+                    step,
+                });
+            }
+            _ => {
+                last_overshoot = Some((trial.phi(), p));
+                dphi *= 0.5;
+            }
+        }
+    }
+    Err(ProtocolError::TargetNotReached {
+        target: aim.target,
+        steps: ctx.params.protocol.max_steps_per_target,
+    })
+}
+
+/// First step towards `target` from a state at `(phi, p)` given a slope
+/// estimate `dP/dphi`: the secant prediction `(target - p) / slope`, capped at
+/// `cap`; `fallback` when the slope is unusable.
+#[must_use]
+pub fn predicted_dphi(p: f64, target: f64, slope: Option<f64>, cap: f64, fallback: f64) -> f64 {
+    match slope {
+        Some(s) if s.is_finite() && s > 0.0 => ((target - p) / s).min(cap).max(f64::MIN_POSITIVE),
+        _ => fallback,
+    }
+}
+
+/// Secant slope between two `(phi, P)` points, if they are distinct.
+#[must_use]
+pub fn secant(a: (f64, f64), b: (f64, f64)) -> Option<f64> {
+    let dphi = b.0 - a.0;
+    if dphi == 0.0 {
+        None
+    } else {
+        Some((b.1 - a.1) / dphi)
+    }
+}

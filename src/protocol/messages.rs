@@ -1,0 +1,163 @@
+//! Conversions from simulation states to the typed messages of `schemas/`.
+
+use super::Trial;
+use crate::elastic::{ModuliResult, SolverKind};
+use crate::minimize::MinimizerStatus;
+use crate::msg;
+use crate::space::{Packing, Vector};
+
+/// Protobuf value of a minimizer status.
+pub fn status_code(s: MinimizerStatus) -> i32 {
+    match s {
+        MinimizerStatus::Converged => msg::MinimizerStatus::Converged as i32,
+        MinimizerStatus::Unjammed => msg::MinimizerStatus::Unjammed as i32,
+        MinimizerStatus::IterationCap => msg::MinimizerStatus::IterationCap as i32,
+        MinimizerStatus::PrecisionFloor => msg::MinimizerStatus::PrecisionFloor as i32,
+    }
+}
+
+/// Flattened row-major `d x d` tensor.
+fn flat_tensor<const D: usize>(m: &nalgebra::SMatrix<f64, D, D>) -> Vec<f64> {
+    (0..D * D).map(|k| m[(k / D, k % D)]).collect()
+}
+
+/// Flattened per-particle vectors.
+pub fn flat<const D: usize>(v: &[Vector<D>]) -> Vec<f64> {
+    v.iter()
+        .flat_map(|x| x.iter().copied().collect::<Vec<_>>())
+        .collect()
+}
+
+/// Labels of a state inside the run.
+#[derive(Clone, Copy, Debug)]
+pub struct StateLabel {
+    /// Accepted-state counter (for bracket ends: the ladder state below).
+    pub state_index: u64,
+    /// Step clock at acceptance.
+    pub step: u64,
+    /// Protocol phase.
+    pub phase: msg::Phase,
+    /// Target index.
+    pub target_index: u32,
+    /// Target pressure.
+    pub pressure_target: f64,
+}
+
+/// The `PackingState` message of an accepted state. Positions are stored as
+/// simulated (not wrapped), so a state read back restarts the trajectory
+/// exactly; wrap them with the Lees-Edwards rule for display.
+pub fn packing_state<const D: usize>(t: &Trial<D>, label: StateLabel) -> msg::PackingState {
+    let net = t.network();
+    msg::PackingState {
+        state_index: label.state_index,
+        step: label.step,
+        phase: label.phase as i32,
+        target_index: label.target_index,
+        pressure_target: label.pressure_target,
+        pressure: t.pressure(),
+        phi: t.phi(),
+        box_len: t.packing.sim_box.box_len,
+        strain: t.packing.sim_box.strain,
+        dim: D as u32,
+        positions: flat(&t.packing.positions),
+        diameters: t.packing.diameters.clone(),
+        energy: t.obs.energy,
+        stress: flat_tensor(&t.obs.stress),
+        shear_stress: t.obs.shear_stress,
+        n_nonrattlers: t.obs.n_nonrattlers as u32,
+        n_contacts: t.obs.n_contacts as u32,
+        n_contacts_isostatic: t.obs.n_isostatic as u32,
+        excess_contacts: t.obs.excess_contacts() as i32,
+        contact_i: net.iter().map(|p| p.0).collect(),
+        contact_j: net.iter().map(|p| p.1).collect(),
+        rattlers: t.obs.rattler_indices(),
+        mean_force_sq: t.report.mean_force_sq,
+        minimizer_status: status_code(t.report.status),
+        window_missed: false,
+        targets_skipped: 0,
+    }
+}
+
+/// The `Moduli` message.
+pub fn moduli<const D: usize>(
+    t: &Trial<D>,
+    m: &ModuliResult,
+    g_numeric: Option<f64>,
+    label: StateLabel,
+    dgamma: f64,
+) -> msg::Moduli {
+    let solver = match m.solver {
+        SolverKind::Cholesky => msg::Solver::SparseCholesky,
+        SolverKind::Lu => msg::Solver::SparseLu,
+        SolverKind::DenseEigen => msg::Solver::DenseEigen,
+        SolverKind::None => msg::Solver::None,
+    };
+    msg::Moduli {
+        state_index: label.state_index,
+        phase: label.phase as i32,
+        pressure: t.pressure(),
+        g: m.g,
+        g_affine: m.g_affine,
+        g_nonaffine: m.g_nonaffine,
+        g_numeric,
+        bulk: m.bulk,
+        bulk_affine: m.bulk_affine,
+        bulk_nonaffine: m.bulk_nonaffine,
+        solver: solver as i32,
+        solver_note: m.solver_note.clone(),
+        stress: flat_tensor(&t.obs.stress),
+        shear_stress: t.obs.shear_stress,
+        numeric_dgamma: if g_numeric.is_some() { dgamma } else { 0.0 },
+        n_contacts: t.obs.n_contacts as u32,
+        excess_contacts: t.obs.excess_contacts() as i32,
+    }
+}
+
+/// Displacements `b - a` (minimum image in `b`'s box) and the same with the
+/// affine compression from `a`'s box to `b`'s removed.
+pub fn displacements<const D: usize>(
+    a: &Packing<D>,
+    b: &Packing<D>,
+) -> (Vec<Vector<D>>, Vec<Vector<D>>) {
+    let scale = b.sim_box.box_len / a.sim_box.box_len;
+    let total: Vec<Vector<D>> = a
+        .positions
+        .iter()
+        .zip(&b.positions)
+        .map(|(xa, xb)| b.sim_box.min_image(xb - xa))
+        .collect();
+    let nonaffine = a
+        .positions
+        .iter()
+        .zip(&b.positions)
+        .map(|(xa, xb)| b.sim_box.min_image(xb - xa * scale))
+        .collect();
+    (total, nonaffine)
+}
+
+/// Largest norm.
+pub fn max_norm<const D: usize>(v: &[Vector<D>]) -> f64 {
+    v.iter().map(|x| x.norm()).fold(0.0, f64::max)
+}
+
+/// The `DisplacementField` message from state `a` to state `b`.
+pub fn displacement_field<const D: usize>(
+    a: &Packing<D>,
+    b: &Packing<D>,
+    from: u64,
+    to: u64,
+) -> msg::DisplacementField {
+    let (total, nonaffine) = displacements(a, b);
+    let rms =
+        (total.iter().map(|x| x.norm_squared()).sum::<f64>() / total.len().max(1) as f64).sqrt();
+    msg::DisplacementField {
+        state_index: to,
+        from_state_index: from,
+        dim: D as u32,
+        max_displacement: max_norm(&total),
+        rms_displacement: rms,
+        max_nonaffine_displacement: max_norm(&nonaffine),
+        displacement: flat(&total),
+        nonaffine_displacement: flat(&nonaffine),
+    }
+}

@@ -1,0 +1,269 @@
+//! Parameters of a trajectory, with documented defaults.
+
+use super::ProtocolError;
+use crate::minimize::FireParams;
+
+/// Settings of the compression protocol (PHYSICS.md 5 and 6).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ProtocolParams {
+    /// Lowest target pressure. Default 1e-7 for alpha = 2, 1e-10 for alpha > 2.
+    pub pressure_min: f64,
+    /// Highest target pressure. Default 1e-2.
+    pub pressure_max: f64,
+    /// Log-spaced targets per decade. Default 10 (PHYSICS.md 5.5 leaves the
+    /// density of the ladder open; 10 per decade resolves the families).
+    pub per_decade: u32,
+    /// Acceptance window `P_t < P < (1 + zeta) P_t`. Default 1e-7.
+    pub zeta: f64,
+    /// Initial packing fraction of the random placement. Default 0.005.
+    pub phi_initial: f64,
+    /// First compression step in packing fraction from the dilute start.
+    /// Default 0.01: the dilute stage (phi 0.005 -> ~0.84) then takes about 85
+    /// cheap minimizations before the first overshoot starts the bisection.
+    pub dphi_initial: f64,
+    /// Relative width `(P_hi - P_lo)/P_lo` at which the bracket of a contact
+    /// change stops (PHYSICS.md 6). Default 1e-4.
+    pub bracket_rel_width: f64,
+    /// Whether to bracket contact changes at all. Default true.
+    pub bracket_changes: bool,
+    /// Most changes bracketed between two consecutive ladder states before
+    /// the bracketing gives up on that interval (reported). Default 64.
+    pub max_changes_per_interval: u32,
+    /// Cap on compression steps per target. Default 20,000.
+    pub max_steps_per_target: u64,
+    /// For alpha > 2: the alpha = 2 seed is compressed to this pressure, the
+    /// alpha = 2 ladder's lowest one (default 1e-7), then the potential is switched.
+    pub seed_pressure: f64,
+    /// Strain step of the numerical shear modulus. Default 1e-9 (PHYSICS.md 3).
+    pub numeric_dgamma: f64,
+    /// Compute the numerical G at every accepted state. Default false.
+    pub numeric_g: bool,
+}
+
+impl ProtocolParams {
+    /// Defaults for exponent `alpha` (the pressure range depends on it).
+    #[must_use]
+    pub fn for_alpha(alpha: f64) -> Self {
+        Self {
+            pressure_min: if alpha > 2.0 { 1e-10 } else { 1e-7 },
+            pressure_max: 1e-2,
+            per_decade: 10,
+            zeta: 1e-7,
+            phi_initial: 0.005,
+            dphi_initial: 0.01,
+            bracket_rel_width: 1e-4,
+            bracket_changes: true,
+            max_changes_per_interval: 64,
+            max_steps_per_target: 20_000,
+            seed_pressure: 1e-7,
+            numeric_dgamma: 1e-9,
+            numeric_g: false,
+        }
+    }
+
+    /// The log-spaced ladder `P_min 10^(k/per_decade)` up to and including
+    /// `P_max` (the last target is `P_max` itself).
+    #[must_use]
+    pub fn targets(&self) -> Vec<f64> {
+        let decades = (self.pressure_max / self.pressure_min).log10();
+        let steps = (decades * f64::from(self.per_decade) - 1e-9)
+            .ceil()
+            .max(0.0) as u32;
+        let mut t: Vec<f64> = (0..steps)
+            .map(|k| self.pressure_min * 10f64.powf(f64::from(k) / f64::from(self.per_decade)))
+            .collect();
+        t.push(self.pressure_max);
+        t
+    }
+}
+
+/// Everything that defines one trajectory.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunParams {
+    /// Dimension (2 or 3); the caller dispatches on it.
+    pub dim: usize,
+    /// Number of particles (even: half small, half large).
+    pub n: usize,
+    /// Exponent of the potential, `alpha >= 2`.
+    pub alpha: f64,
+    /// RNG seed of the initial placement.
+    pub seed: u64,
+    /// Large-to-small diameter ratio. Default 1.4.
+    pub size_ratio: f64,
+    /// Explicit per-particle diameters (overrides `size_ratio` when set).
+    pub diameters: Option<Vec<f64>>,
+    /// The protocol.
+    pub protocol: ProtocolParams,
+    /// The minimizer.
+    pub fire: FireParams,
+    /// Write zeros into wall-clock fields (byte-identical recordings).
+    pub no_timings: bool,
+    /// The command line, for the header.
+    pub command_line: String,
+}
+
+impl RunParams {
+    /// Defaults: 2D, N = 32, alpha = 2, seed 1.
+    #[must_use]
+    pub fn new(dim: usize, n: usize, alpha: f64, seed: u64) -> Self {
+        Self {
+            dim,
+            n,
+            alpha,
+            seed,
+            size_ratio: 1.4,
+            diameters: None,
+            protocol: ProtocolParams::for_alpha(alpha),
+            fire: FireParams::default(),
+            no_timings: false,
+            command_line: String::new(),
+        }
+    }
+
+    /// A deterministic identifier: `d2-n32-a2000-s1` (alpha in thousandths).
+    #[must_use]
+    pub fn run_id(&self) -> String {
+        format!(
+            "d{}-n{}-a{}-s{}",
+            self.dim,
+            self.n,
+            (self.alpha * 1000.0).round() as i64,
+            self.seed
+        )
+    }
+
+    /// The per-particle diameters.
+    #[must_use]
+    pub fn diameters(&self) -> Vec<f64> {
+        self.diameters
+            .clone()
+            .unwrap_or_else(|| crate::space::bidisperse_diameters(self.n, self.size_ratio))
+    }
+
+    /// Checks every parameter; the message names the offender.
+    pub fn validate(&self) -> Result<(), ProtocolError> {
+        let bad = |m: String| Err(ProtocolError::InvalidParams(m));
+        let p = &self.protocol;
+        if self.dim != 2 && self.dim != 3 {
+            return bad(format!("dim must be 2 or 3, got {}", self.dim));
+        }
+        if self.n < 16 || self.n % 2 != 0 {
+            return bad(format!(
+                "n must be an even number of at least 16, got {}",
+                self.n
+            ));
+        }
+        if !(self.alpha.is_finite() && self.alpha >= 2.0) {
+            return bad(format!(
+                "alpha must be a finite number >= 2, got {}",
+                self.alpha
+            ));
+        }
+        if !(self.size_ratio.is_finite() && self.size_ratio >= 1.0 && self.size_ratio <= 10.0) {
+            return bad(format!(
+                "size ratio must be in [1, 10], got {}",
+                self.size_ratio
+            ));
+        }
+        if let Some(d) = &self.diameters {
+            if d.len() != self.n || d.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+                return bad("diameters must be n positive finite numbers".into());
+            }
+        }
+        for (name, v) in [
+            ("p-min", p.pressure_min),
+            ("p-max", p.pressure_max),
+            ("zeta", p.zeta),
+            ("phi-initial", p.phi_initial),
+            ("dphi-initial", p.dphi_initial),
+            ("bracket-width", p.bracket_rel_width),
+            ("seed-pressure", p.seed_pressure),
+            ("numeric-dgamma", p.numeric_dgamma),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(format!("{name} must be a positive finite number, got {v}"));
+            }
+        }
+        if p.pressure_min >= p.pressure_max {
+            return bad(format!(
+                "p-min ({:e}) must be below p-max ({:e})",
+                p.pressure_min, p.pressure_max
+            ));
+        }
+        if p.pressure_max > 1.0 {
+            return bad(format!(
+                "p-max must be at most 1 (overlaps beyond the potential's range), got {}",
+                p.pressure_max
+            ));
+        }
+        if p.zeta >= 0.1 {
+            return bad(format!("zeta must be below 0.1, got {}", p.zeta));
+        }
+        if p.per_decade == 0 || p.per_decade > 1000 {
+            return bad(format!(
+                "per-decade must be in 1..=1000, got {}",
+                p.per_decade
+            ));
+        }
+        if p.phi_initial >= 0.01 {
+            return bad(format!(
+                "phi-initial must be below 0.01 (PHYSICS.md 5.1), got {}",
+                p.phi_initial
+            ));
+        }
+        if p.bracket_rel_width >= 1.0 || p.bracket_rel_width < 1e3 * p.zeta {
+            return bad(format!(
+                "bracket-width must lie in [1000 zeta, 1), got {} with zeta {}",
+                p.bracket_rel_width, p.zeta
+            ));
+        }
+        if self.alpha > 2.0 && p.seed_pressure > 1e-2 {
+            return bad(format!(
+                "seed-pressure must be at most 1e-2, got {}",
+                p.seed_pressure
+            ));
+        }
+        self.fire.validate().map_err(ProtocolError::InvalidParams)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ladder_is_log_spaced_and_ends_at_p_max() {
+        let p = ProtocolParams::for_alpha(2.0);
+        let t = p.targets();
+        assert_eq!(t.len(), 51);
+        assert_eq!(t[0], 1e-7);
+        assert_eq!(*t.last().expect("non-empty"), 1e-2);
+        assert!((t[10] / 1e-6 - 1.0).abs() < 1e-12);
+        let q = ProtocolParams::for_alpha(2.5);
+        assert_eq!(q.targets().len(), 81);
+    }
+
+    #[test]
+    fn validation_names_the_parameter() {
+        let mut r = RunParams::new(2, 32, 2.0, 1);
+        assert!(r.validate().is_ok());
+        r.n = 31;
+        assert!(r.validate().unwrap_err().to_string().contains("even"));
+        let mut r = RunParams::new(4, 32, 2.0, 1);
+        assert!(r.validate().unwrap_err().to_string().contains("dim"));
+        r = RunParams::new(2, 32, 1.5, 1);
+        assert!(r.validate().unwrap_err().to_string().contains("alpha"));
+        r = RunParams::new(2, 32, 2.0, 1);
+        r.protocol.pressure_min = 1e-1;
+        assert!(
+            r.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("below p-max")
+        );
+        r = RunParams::new(2, 32, 2.0, 1);
+        r.protocol.zeta = f64::NAN;
+        assert!(r.validate().unwrap_err().to_string().contains("zeta"));
+        assert_eq!(RunParams::new(3, 64, 2.5, 7).run_id(), "d3-n64-a2500-s7");
+    }
+}

@@ -1,0 +1,389 @@
+//! One compression trajectory from a random dilute placement through the
+//! ladder of target pressures (PHYSICS.md 5), with moduli at every accepted
+//! state and the bracketing of every contact change (PHYSICS.md 6).
+//!
+//! The step each target starts with (PHYSICS.md 5.5): the secant prediction
+//! `dphi = (P_t - P) / s` with `s` the slope `dP/dphi` between the two previous
+//! accepted states (for the first target after onset: between the accepted
+//! state and the last overshooting step), capped at `dphi_initial`. For
+//! alpha > 2 the first target after the switch uses the local power law
+//! `s = (alpha - 1) P / (phi - phi_J)` with `phi - phi_J` estimated from the
+//! alpha = 2 seed as `P_seed / s_seed`.
+
+use std::time::{Instant, SystemTime, UNIX_EPOCH};
+
+use rand::SeedableRng;
+
+use super::bracket::{Anchored, bracket_interval};
+use super::compress::{Aim, Reached, Search, predicted_dphi, reach_target, secant};
+use super::context::{Context, Counters};
+use super::messages::{StateLabel, displacement_field, packing_state, status_code};
+use super::{ProtocolError, RunParams, Trial};
+use crate::energy::{ForceField, PowerLaw};
+use crate::msg;
+use crate::record::Sink;
+use crate::space::{NeighborParams, Packing};
+
+/// One accepted ladder state, for the human summary.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StateRow {
+    /// Ladder index.
+    pub index: usize,
+    /// Target pressure.
+    pub target: f64,
+    /// Measured pressure.
+    pub pressure: f64,
+    /// Packing fraction.
+    pub phi: f64,
+    /// `N_c - N_c^0`.
+    pub excess_contacts: i64,
+    /// Number of rattlers.
+    pub n_rattlers: usize,
+    /// Analytic G.
+    pub g: f64,
+    /// Numerical G when computed.
+    pub g_numeric: Option<f64>,
+    /// Bulk modulus.
+    pub bulk: f64,
+    /// Contact changes bracketed below this state.
+    pub changes_below: u64,
+    /// P jumped over this target's window (instability): the state is the
+    /// first one above it.
+    pub window_missed: bool,
+}
+
+/// What a finished trajectory reports.
+#[derive(Clone, Debug)]
+pub struct RunSummary {
+    /// Identifier.
+    pub run_id: String,
+    /// One row per accepted ladder state.
+    pub rows: Vec<StateRow>,
+    /// Contact changes bracketed.
+    pub n_changes: u64,
+    /// Counters (steps, minimizations, FIRE iterations, caps, timings).
+    pub counters: Counters,
+    /// Wall time of the run in seconds.
+    pub wall_secs: f64,
+}
+
+fn secs(d: std::time::Duration, on: bool) -> f64 {
+    if on { d.as_secs_f64() } else { 0.0 }
+}
+
+/// Runs one trajectory in dimension `D` (must equal `params.dim`), emitting
+/// every message into `sink` (the caller finishes the sink).
+pub fn run_trajectory<const D: usize>(
+    params: &RunParams,
+    sink: &mut dyn Sink,
+) -> Result<RunSummary, ProtocolError> {
+    params.validate()?;
+    if params.dim != D {
+        return Err(ProtocolError::InvalidParams(format!(
+            "dim {} run with a {D}D engine",
+            params.dim
+        )));
+    }
+    let t_start = Instant::now();
+    let timings = !params.no_timings;
+    let p = &params.protocol;
+    let targets = p.targets();
+    let diameters = params.diameters();
+    let seeded = params.alpha > 2.0;
+    let wall_ms = if timings {
+        SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map(|d| d.as_millis() as u64)
+            .unwrap_or(0)
+    } else {
+        0
+    };
+    let fire = &params.fire;
+    sink.emit(
+        &msg::RunHeader {
+            format: Some(msg::format_version()),
+            crate_version: env!("CARGO_PKG_VERSION").into(),
+            run_id: params.run_id(),
+            dim: D as u32,
+            n: params.n as u32,
+            alpha: params.alpha,
+            seed: params.seed,
+            pressure_min: p.pressure_min,
+            pressure_max: p.pressure_max,
+            per_decade: p.per_decade,
+            zeta: p.zeta,
+            numeric_g: p.numeric_g,
+            size_ratio: params.size_ratio,
+            phi_initial: p.phi_initial,
+            dphi_initial: p.dphi_initial,
+            fire: Some(msg::FireSettings {
+                dt_start: fire.dt_start,
+                dt_max: fire.dt_max,
+                n_min: fire.n_min,
+                f_inc: fire.f_inc,
+                f_dec: fire.f_dec,
+                alpha_start: fire.alpha_start,
+                f_alpha: fire.f_alpha,
+                force_tol_sq: fire.force_tol_sq,
+                unjammed_energy_per_particle: fire.unjammed_energy_per_particle,
+                max_iterations: fire.max_iterations,
+                neighbor_skin_permille: (NeighborParams::default().skin * 1000.0).round() as u32,
+                stall_window: fire.stall_window,
+                floor_factor: fire.floor_factor,
+            }),
+            bracket_rel_width: p.bracket_rel_width,
+            numeric_dgamma: p.numeric_dgamma,
+            pressure_targets: targets.clone(),
+            diameters: diameters.clone(),
+            command_line: params.command_line.clone(),
+            wall_start_unix_ms: wall_ms,
+            seed_alpha: if seeded { 2.0 } else { params.alpha },
+            seed_pressure: if seeded { p.seed_pressure } else { 0.0 },
+        }
+        .into(),
+    )?;
+    let start_alpha = if seeded { 2.0 } else { params.alpha };
+    let potential =
+        PowerLaw::new(start_alpha).ok_or_else(|| ProtocolError::InvalidParams("alpha".into()))?;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(params.seed);
+    let packing = Packing::<D>::random(diameters, p.phi_initial, &mut rng);
+    let field = ForceField::new(potential, packing.max_diameter(), NeighborParams::default());
+    let mut ctx = Context {
+        params,
+        field,
+        sink,
+        counters: Counters::default(),
+    };
+    let (rows, n_changes, failure) = match ladder(&mut ctx, packing, &targets) {
+        Ok((rows, n)) => (rows, n, None),
+        // A sink that fails cannot record the failure either.
+        Err(e @ ProtocolError::Record(_)) => return Err(e),
+        Err(e) => (Vec::new(), 0, Some(e)),
+    };
+    let status = if failure.is_some() {
+        msg::RunStatus::Failed
+    } else if ctx.counters.iteration_caps > 0 || ctx.counters.solver_fallbacks > 0 {
+        msg::RunStatus::CompletedWithWarnings
+    } else {
+        msg::RunStatus::Completed
+    };
+    let message = failure
+        .as_ref()
+        .map(ToString::to_string)
+        .unwrap_or_default();
+    let c = ctx.counters.clone();
+    let wall = t_start.elapsed();
+    ctx.emit(msg::RunEnd {
+        status: status as i32,
+        message,
+        n_steps: c.steps,
+        n_states: rows.len() as u64,
+        n_changes,
+        n_minimizations: c.minimizations,
+        fire_iterations: c.fire_iterations,
+        n_iteration_caps: c.iteration_caps,
+        n_solver_fallbacks: c.solver_fallbacks,
+        wall_secs: secs(wall, timings),
+        wall_secs_minimize: secs(c.minimize_time, timings),
+        wall_secs_moduli: secs(c.moduli_time, timings),
+        wall_secs_brackets: secs(c.bracket_time, timings),
+    })?;
+    ctx.flush()?;
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    Ok(RunSummary {
+        run_id: params.run_id(),
+        rows,
+        n_changes,
+        counters: c,
+        wall_secs: wall.as_secs_f64(),
+    })
+}
+
+fn relaxed_step<const D: usize>(
+    ctx: &mut Context<'_, D>,
+    t: &Trial<D>,
+    phase: msg::Phase,
+) -> Result<(), ProtocolError> {
+    let step = ctx.next_step();
+    ctx.emit(msg::CompressionStep {
+        step,
+        phase: phase as i32,
+        target_index: 0,
+        pressure_target: 0.0,
+        phi: t.phi(),
+        dphi: 0.0,
+        pressure: t.pressure(),
+        energy: t.obs.energy,
+        outcome: msg::StepOutcome::Relaxed as i32,
+        minimizer_status: status_code(t.report.status),
+        fire_iterations: t.report.iterations,
+        mean_force_sq: t.report.mean_force_sq,
+        n_contacts_all: t.obs.contacts.len() as u32,
+        box_len: t.packing.sim_box.box_len,
+    })
+}
+
+/// The accepted state of a search: on a jump over the window, the state above
+/// it, flagged.
+fn accept<const D: usize>(s: Search<D>) -> (Reached<D>, bool) {
+    match s {
+        Search::Accepted(r) => (r, false),
+        Search::Jump { below, above, step } => {
+            let o = Some((above.phi(), above.pressure()));
+            let _ = below;
+            (
+                Reached {
+                    accepted: above,
+                    last_overshoot: o,
+                    step,
+                },
+                true,
+            )
+        }
+    }
+}
+
+type LadderOut = (Vec<StateRow>, u64);
+
+fn ladder<const D: usize>(
+    ctx: &mut Context<'_, D>,
+    packing: Packing<D>,
+    targets: &[f64],
+) -> Result<LadderOut, ProtocolError> {
+    let params = ctx.params;
+    let p = &params.protocol;
+    let seeded = params.alpha > 2.0;
+    let first_phase = if seeded {
+        msg::Phase::Seed
+    } else {
+        msg::Phase::Ladder
+    };
+    let mut current = ctx.relax(packing)?;
+    relaxed_step(ctx, &current, first_phase)?;
+    let mut slope: Option<f64> = None;
+    let mut first_dphi = p.dphi_initial;
+    if seeded {
+        let aim = Aim {
+            target: p.seed_pressure,
+            dphi: p.dphi_initial,
+            phase: msg::Phase::Seed,
+            target_index: 0,
+        };
+        let (r, _) = accept(reach_target(ctx, &current, aim)?);
+        let seed_p = r.accepted.pressure();
+        let seed_slope = r
+            .last_overshoot
+            .and_then(|o| secant((r.accepted.phi(), seed_p), o));
+        let potential = PowerLaw::new(params.alpha)
+            .ok_or_else(|| ProtocolError::InvalidParams("alpha".into()))?;
+        ctx.field.set_potential(potential);
+        current = ctx.relax(r.accepted.packing)?;
+        relaxed_step(ctx, &current, msg::Phase::Switch)?;
+        if current.pressure() >= targets[0] {
+            return Err(ProtocolError::SwitchAboveTarget {
+                alpha: params.alpha,
+                pressure: current.pressure(),
+                target: targets[0],
+            });
+        }
+        // Local power law P ~ (phi - phi_J)^(alpha-1).
+        let switch_slope =
+            seed_slope.map(|s| (params.alpha - 1.0) * current.pressure() / (seed_p / s));
+        first_dphi = predicted_dphi(
+            current.pressure(),
+            targets[0],
+            switch_slope,
+            p.dphi_initial,
+            p.dphi_initial,
+        );
+    }
+    let mut rows = Vec::with_capacity(targets.len());
+    let mut prev: Option<Anchored<D>> = None;
+    let mut n_changes = 0u64;
+    let mut skipped = 0u32;
+    for (k, &target) in targets.iter().enumerate() {
+        if current.pressure() >= target && k > 0 {
+            // A jump carried P past this target too.
+            skipped += 1;
+            continue;
+        }
+        let dphi = if k == 0 {
+            first_dphi
+        } else {
+            predicted_dphi(
+                current.pressure(),
+                target,
+                slope,
+                p.dphi_initial,
+                1e-3 * current.phi(),
+            )
+        };
+        let aim = Aim {
+            target,
+            dphi,
+            phase: msg::Phase::Ladder,
+            target_index: k as u32,
+        };
+        let (r, window_missed) = accept(reach_target(ctx, &current, aim)?);
+        let label = StateLabel {
+            state_index: k as u64,
+            step: r.step,
+            phase: msg::Phase::Ladder,
+            target_index: k as u32,
+            pressure_target: target,
+        };
+        let mut state = packing_state(&r.accepted, label);
+        state.window_missed = window_missed;
+        state.targets_skipped = skipped;
+        skipped = 0;
+        ctx.emit(state)?;
+        let moduli = ctx.moduli(&r.accepted, label);
+        let row = StateRow {
+            index: k,
+            target,
+            pressure: r.accepted.pressure(),
+            phi: r.accepted.phi(),
+            excess_contacts: r.accepted.obs.excess_contacts(),
+            n_rattlers: r.accepted.obs.rattler.iter().filter(|&&x| x).count(),
+            g: moduli.g,
+            g_numeric: moduli.g_numeric,
+            bulk: moduli.bulk,
+            changes_below: 0,
+            window_missed,
+        };
+        ctx.emit(moduli)?;
+        let here = Anchored {
+            trial: r.accepted,
+            target,
+            step: r.step,
+        };
+        let mut row = row;
+        if let Some(prev) = &prev {
+            ctx.emit(displacement_field(
+                &prev.trial.packing,
+                &here.trial.packing,
+                k as u64 - 1,
+                k as u64,
+            ))?;
+            if p.bracket_changes && prev.trial.network() != here.trial.network() {
+                row.changes_below =
+                    bracket_interval(ctx, prev, &here, k as u64 - 1, k as u64, &mut n_changes)?;
+            }
+            slope = secant(
+                (prev.trial.phi(), prev.trial.pressure()),
+                (here.trial.phi(), here.trial.pressure()),
+            );
+        } else {
+            slope = r
+                .last_overshoot
+                .and_then(|o| secant((here.trial.phi(), here.trial.pressure()), o));
+        }
+        rows.push(row);
+        ctx.flush()?;
+        current = here.trial.clone();
+        prev = Some(here);
+    }
+    Ok((rows, n_changes))
+}
