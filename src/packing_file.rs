@@ -1,5 +1,5 @@
 //! The packing file of `jamrec moduli PACKING.json`: one packing as JSON,
-//! the layout of the entries of the reference packings,
+//! the layout of the entries of the reference packings:
 //!
 //! ```json
 //! {"dim": 2, "alpha": 2.0, "box_length": 9.3, "strain": 0.0,

@@ -34,7 +34,8 @@ pub struct ProtocolParams {
     /// For alpha > 2: the alpha = 2 seed is compressed to this pressure, the
     /// alpha = 2 ladder's lowest one (default 1e-7), then the potential is switched.
     pub seed_pressure: f64,
-    /// Strain step of the numerical shear modulus. Default 1e-9 (PHYSICS.md 3).
+    /// Strain step of the numerical shear modulus. Default 1e-6 (PHYSICS.md 3
+    /// suggests 1e-9; see `elastic::numeric` for the measurement behind 1e-6).
     pub numeric_dgamma: f64,
     /// Compute the numerical G at every accepted state. Default false.
     pub numeric_g: bool,
@@ -56,7 +57,7 @@ impl ProtocolParams {
             max_changes_per_interval: 64,
             max_steps_per_target: 20_000,
             seed_pressure: 1e-7,
-            numeric_dgamma: 1e-9,
+            numeric_dgamma: 1e-6,
             numeric_g: false,
         }
     }

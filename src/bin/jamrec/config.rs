@@ -18,6 +18,7 @@ pub struct RunConfig {
     pub per_decade: Option<u32>,
     pub zeta: Option<f64>,
     pub numeric_g: Option<bool>,
+    pub numeric_dgamma: Option<f64>,
     pub jsonl: Option<PathBuf>,
     pub out: Option<PathBuf>,
     pub force: Option<bool>,

@@ -21,14 +21,14 @@ pub struct ModuliArgs {
     /// Skip the numerical G (strain steps with re-minimization)
     #[arg(long)]
     no_numeric: bool,
-    /// Strain step of the numerical G [default: 1e-9]
+    /// Strain step of the numerical G [default: 1e-6, see the README]
     #[arg(long)]
     dgamma: Option<f64>,
 }
 
 pub fn run(args: ModuliArgs) -> Result<(), Failure> {
     let file = packing_file::load(&args.packing).map_err(Failure::input)?;
-    let dgamma = args.dgamma.unwrap_or(1e-9);
+    let dgamma = args.dgamma.unwrap_or(1e-6);
     if !(dgamma.is_finite() && dgamma > 0.0) {
         return Err(Failure::input(anyhow::anyhow!(
             "--dgamma must be a positive finite number, got {dgamma}"

@@ -39,6 +39,9 @@ pub struct RunArgs {
     /// Also compute the numerical G (strain steps with re-minimization) at every state
     #[arg(long)]
     numeric_g: bool,
+    /// Strain step of the numerical G [default: 1e-6]
+    #[arg(long)]
+    numeric_dgamma: Option<f64>,
     /// Write the messages as JSON Lines to FILE (in addition to the run's recording in --out)
     #[arg(long, value_name = "FILE")]
     jsonl: Option<PathBuf>,
@@ -117,6 +120,9 @@ fn plan(args: RunArgs) -> Result<Plan, Failure> {
     }
     if let Some(v) = args.dphi_initial.or(cfg.dphi_initial) {
         p.dphi_initial = v;
+    }
+    if let Some(v) = args.numeric_dgamma.or(cfg.numeric_dgamma) {
+        p.numeric_dgamma = v;
     }
     p.numeric_g = args.numeric_g || cfg.numeric_g.unwrap_or(false);
     p.bracket_changes = !(args.no_brackets || cfg.no_brackets.unwrap_or(false));
