@@ -42,7 +42,7 @@ pub struct PackingFile {
 #[non_exhaustive]
 pub enum PackingFileError {
     /// The file could not be read.
-    #[error("cannot read packing file {}: {source}", path.display())]
+    #[error("cannot read packing file {}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
@@ -50,7 +50,7 @@ pub enum PackingFileError {
         source: std::io::Error,
     },
     /// The file is not JSON of the expected shape (syntax, missing key, type).
-    #[error("packing file {} is not a valid packing: {source}", path.display())]
+    #[error("packing file {} is not a valid packing", path.display())]
     Json {
         /// The file.
         path: PathBuf,

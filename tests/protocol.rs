@@ -29,15 +29,30 @@ fn run<const D: usize>(params: &RunParams) -> Vec<Message> {
 }
 
 fn states(msgs: &[Message]) -> Vec<&msg::PackingState> {
-    msgs.iter().filter_map(|m| if let Message::State(s) = m { Some(s) } else { None }).collect()
+    msgs.iter()
+        .filter_map(|m| {
+            if let Message::State(s) = m {
+                Some(s)
+            } else {
+                None
+            }
+        })
+        .collect()
 }
 
 /// Rebuilds a packing from its recorded state.
 fn packing<const D: usize>(s: &msg::PackingState) -> Packing<D> {
     Packing {
-        positions: s.positions.chunks(D).map(|c| Vector::<D>::from_column_slice(c)).collect(),
+        positions: s
+            .positions
+            .chunks(D)
+            .map(|c| Vector::<D>::from_column_slice(c))
+            .collect(),
         diameters: s.diameters.clone(),
-        sim_box: SimBox { box_len: s.box_len, strain: s.strain },
+        sim_box: SimBox {
+            box_len: s.box_len,
+            strain: s.strain,
+        },
     }
 }
 
@@ -58,17 +73,30 @@ fn check_onset<const D: usize>(n: usize, seed: u64) -> Onset {
     let msgs = run::<D>(&params);
     let s = states(&msgs)[0];
     // P in (P_t, (1 + zeta) P_t].
-    assert!(s.pressure > p_t && s.pressure <= (1.0 + 1e-7) * p_t, "D={D} n={n} seed={seed}: P = {:e}", s.pressure);
+    assert!(
+        s.pressure > p_t && s.pressure <= (1.0 + 1e-7) * p_t,
+        "D={D} n={n} seed={seed}: P = {:e}",
+        s.pressure
+    );
     // Force balance: the spec criterion or the documented floating-point floor.
     let st = s.minimizer_status;
     assert!(
-        st == msg::MinimizerStatus::Converged as i32 || st == msg::MinimizerStatus::PrecisionFloor as i32,
+        st == msg::MinimizerStatus::Converged as i32
+            || st == msg::MinimizerStatus::PrecisionFloor as i32,
         "status {st}"
     );
-    assert!(s.mean_force_sq < floor_bound(s.box_len), "mean force^2 {:e}", s.mean_force_sq);
+    assert!(
+        s.mean_force_sq < floor_bound(s.box_len),
+        "mean force^2 {:e}",
+        s.mean_force_sq
+    );
     // Rebuild from the recording and re-measure: the same network and pressure.
     let p = packing::<D>(s);
-    let mut field = ForceField::<D>::new(PowerLaw::new(2.0).expect("valid"), p.max_diameter(), NeighborParams::default());
+    let mut field = ForceField::<D>::new(
+        PowerLaw::new(2.0).expect("valid"),
+        p.max_diameter(),
+        NeighborParams::default(),
+    );
     let obs = Observables::measure(&p, &mut field);
     assert_eq!(obs.n_contacts as u32, s.n_contacts);
     assert_eq!(obs.pressure.to_bits(), s.pressure.to_bits());
@@ -77,11 +105,19 @@ fn check_onset<const D: usize>(n: usize, seed: u64) -> Onset {
     assert!(m.bulk > 0.0, "B = {}", m.bulk);
     let (g_num, ok) = numeric_shear_modulus(&p, &mut field, &FireParams::default(), 1e-6);
     assert!(ok, "numeric G: balanced within one network");
-    let rel = ((g_num - m.g) / m.g.abs().max(m.g_affine * 1e-3)).abs();
+    // Relative to |G|, or to 1% of G_a where G nearly cancels (G_a ~ G_n): the
+    // slope's absolute noise is ~1e-7 G_a (the force floor over dgamma).
+    let rel = ((g_num - m.g) / m.g.abs().max(m.g_affine * 1e-2)).abs();
     if rel > 1e-6 {
-        println!("  D={D} n={n} seed={seed}: G {:.6e} G_a {:.3e} G_num {:.6e} rel {rel:.1e}", m.g, m.g_affine, g_num);
+        println!(
+            "  D={D} n={n} seed={seed}: G {:.6e} G_a {:.3e} G_num {:.6e} rel {rel:.1e}",
+            m.g, m.g_affine, g_num
+        );
     }
-    Onset { isostatic: s.excess_contacts == 0, rel_g_diff: rel }
+    Onset {
+        isostatic: s.excess_contacts == 0,
+        rel_g_diff: rel,
+    }
 }
 
 fn report(label: &str, cases: &[Onset]) {
@@ -94,9 +130,16 @@ fn report(label: &str, cases: &[Onset]) {
         d[d.len() / 2],
         d[d.len() - 1]
     );
-    assert_eq!(iso, cases.len(), "{label}: every onset packing must be isostatic");
+    assert_eq!(
+        iso,
+        cases.len(),
+        "{label}: every onset packing must be isostatic"
+    );
     // Measured: max 5e-5 (2D N = 32), median ~2e-7; see src/elastic/numeric.rs.
-    assert!(d[d.len() - 1] < 1e-4, "{label}: analytic and numerical G disagree: {d:?}");
+    assert!(
+        d[d.len() - 1] < 1e-4,
+        "{label}: analytic and numerical G disagree: {d:?}"
+    );
 }
 
 #[test]
@@ -131,8 +174,14 @@ fn alpha_above_two_is_seeded_from_the_alpha_two_network() {
             };
             let s = states(&msgs)[0];
             assert_eq!(s.excess_contacts, 0, "alpha {alpha} seed {seed}");
-            assert_eq!((s.contact_i.clone(), s.contact_j.clone()), seed_net, "alpha {alpha} seed {seed}");
-            let switch = msgs.iter().any(|m| matches!(m, Message::Step(x) if x.phase == msg::Phase::Switch as i32));
+            assert_eq!(
+                (s.contact_i.clone(), s.contact_j.clone()),
+                seed_net,
+                "alpha {alpha} seed {seed}"
+            );
+            let switch = msgs
+                .iter()
+                .any(|m| matches!(m, Message::Step(x) if x.phase == msg::Phase::Switch as i32));
             assert!(switch, "the potential switch is recorded");
         }
     }
@@ -146,7 +195,11 @@ fn same_seed_gives_identical_messages_and_another_seed_does_not() {
     let a = run::<2>(&p);
     let b = run::<2>(&p);
     assert_eq!(a, b);
-    let enc = |m: &[Message]| m.iter().flat_map(Message::encode_protobuf).collect::<Vec<u8>>();
+    let enc = |m: &[Message]| {
+        m.iter()
+            .flat_map(Message::encode_protobuf)
+            .collect::<Vec<u8>>()
+    };
     assert_eq!(enc(&a), enc(&b));
     p.seed = 6;
     assert_ne!(a, run::<2>(&p));

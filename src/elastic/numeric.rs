@@ -38,7 +38,10 @@ fn full_stress<const D: usize>(
 /// Whether a minimization ended force balanced (the criterion or the
 /// documented floating-point floor).
 fn balanced(s: MinimizerStatus) -> bool {
-    matches!(s, MinimizerStatus::Converged | MinimizerStatus::PrecisionFloor)
+    matches!(
+        s,
+        MinimizerStatus::Converged | MinimizerStatus::PrecisionFloor
+    )
 }
 
 /// Numerical shear modulus by central differences in strain. Returns `G` and

@@ -19,8 +19,12 @@
 //!    `((1/N) sum |f|)^2` of 5e-32 to 1.2e-31 and then only fluctuates. So the
 //!    minimization also stops, as [`MinimizerStatus::PrecisionFloor`], when
 //!    the best value has not halved for `stall_window` iterations while it is
-//!    already below `(floor_factor * eps_mach * L)^2` (5.5e-28 at L = 6.6: far
-//!    below any physically unconverged state, far above the observed floor).
+//!    already below the floor bound `(floor_factor eps_mach (L k_max + f_max))^2`,
+//!    with `k_max = max U''` and `f_max = max |U'|` over the current contacts:
+//!    the force change of a one-ulp move plus the rounding of a pair force.
+//!    For alpha = 2 at L = 6.6 that is 5.5e-28 (observed floor 1e-31); for
+//!    alpha > 2 the contacts are softer and the bound drops with them, so a
+//!    slow but genuine convergence is never cut short.
 //!    The best state seen is returned. Both outcomes are recorded per
 //!    minimization, with the value reached;
 //! 4. the iteration cap `max_iterations`: reported as
@@ -60,8 +64,8 @@ pub struct FireParams {
     /// floating-point floor is declared (default 500: measured at N = 32, FIRE
     /// reaches the floor in a few hundred iterations and then only fluctuates).
     pub stall_window: u64,
-    /// The floor may only be declared below `(floor_factor eps_mach L)^2`
-    /// (default 16).
+    /// The floor may only be declared below
+    /// `(floor_factor eps_mach (L k_max + f_max))^2` (default 16).
     pub floor_factor: f64,
 }
 
@@ -172,33 +176,51 @@ pub fn minimize<const D: usize>(
     let mut n_positive = 0u32;
     let unjammed = params.unjammed_energy_per_particle * n as f64;
     let mut iterations = 0u64;
-    let floor = (params.floor_factor * f64::EPSILON * packing.sim_box.box_len).powi(2);
-    // Best state so far, and the iteration at which the best value last halved.
-    let mut best = (f64::INFINITY, 0.0, Vec::new());
+    // Floor bound, evaluated when a stall is seen (see the module docs).
+    let floor_bound = |packing: &Packing<D>, field: &mut ForceField<D>| {
+        let (k, f) = field.stiffness_scale(packing);
+        (params.floor_factor * f64::EPSILON * (packing.sim_box.box_len * k + f)).powi(2)
+    };
+    let mut floor = floor_bound(packing, field);
+    // Best value so far, the iteration at which it last halved, and the best
+    // state among those below the floor bound (the one a floor exit returns).
+    let mut best = f64::INFINITY;
     let mut last_halving = 0u64;
+    let mut kept: Option<(f64, f64, Vec<Vector<D>>)> = None;
     loop {
         let fsq = mean_force_sq(&f);
-        if fsq < best.0 {
-            if fsq < 0.5 * best.0 {
+        if fsq < best {
+            if fsq < 0.5 * best {
                 last_halving = iterations;
             }
+            best = fsq;
             if fsq < floor {
-                best = (fsq, energy, packing.positions.clone());
-            } else {
-                best.0 = fsq;
+                match &mut kept {
+                    Some(k) => {
+                        k.0 = fsq;
+                        k.1 = energy;
+                        k.2.copy_from_slice(&packing.positions);
+                    }
+                    None => kept = Some((fsq, energy, packing.positions.clone())),
+                }
             }
         }
+        let stalled = iterations - last_halving >= params.stall_window;
         let status = if energy < unjammed {
             Some(MinimizerStatus::Unjammed)
         } else if fsq < params.force_tol_sq {
             Some(MinimizerStatus::Converged)
-        } else if best.0 < floor && iterations - last_halving >= params.stall_window {
-            packing.positions = std::mem::take(&mut best.2);
+        } else if stalled && kept.as_ref().is_some_and(|k| k.0 == best) && {
+            floor = floor_bound(packing, field);
+            best < floor
+        } {
+            let (value, energy, positions) = kept.take().unwrap_or_default();
+            packing.positions = positions;
             return FireReport {
                 status: MinimizerStatus::PrecisionFloor,
                 iterations,
-                energy: best.1,
-                mean_force_sq: best.0,
+                energy,
+                mean_force_sq: value,
             };
         } else if iterations >= params.max_iterations {
             Some(MinimizerStatus::IterationCap)

@@ -154,6 +154,25 @@ impl RunParams {
                 self.n
             ));
         }
+        // The box at the densest state the ladder reaches (phi <= 0.9 in 2D,
+        // 0.74 in 3D) must hold the minimum image of the interaction range.
+        let phi_max = if self.dim == 2 { 0.9 } else { 0.74 };
+        let unit = if self.dim == 2 {
+            std::f64::consts::PI / 4.0
+        } else {
+            std::f64::consts::PI / 6.0
+        };
+        let diam = self.diameters();
+        let vol: f64 = diam.iter().map(|s| unit * s.powi(self.dim as i32)).sum();
+        let side = (vol / phi_max).powf(1.0 / self.dim as f64);
+        let range =
+            diam.iter().copied().fold(0.0, f64::max) + crate::space::NeighborParams::default().skin;
+        if diam.len() == self.n && side < 2.0 * range {
+            return bad(format!(
+                "n = {} is too small in {}D: the box side ({side:.2}) must stay above twice the interaction range ({range:.2})",
+                self.n, self.dim
+            ));
+        }
         if !(self.alpha.is_finite() && self.alpha >= 2.0) {
             return bad(format!(
                 "alpha must be a finite number >= 2, got {}",
@@ -204,6 +223,12 @@ impl RunParams {
             return bad(format!(
                 "per-decade must be in 1..=1000, got {}",
                 p.per_decade
+            ));
+        }
+        if p.dphi_initial > 0.1 {
+            return bad(format!(
+                "dphi-initial must be at most 0.1, got {}",
+                p.dphi_initial
             ));
         }
         if p.phi_initial >= 0.01 {

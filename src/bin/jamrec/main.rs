@@ -18,7 +18,7 @@ use clap::{Parser, Subcommand};
 /// Jammed soft-sphere packings: the compression protocol above jamming onset,
 /// exact shear and bulk moduli, and typed recordings of every step.
 #[derive(Debug, Parser)]
-#[command(name = "jamrec", version, about, long_about = None)]
+#[command(name = "jamrec", version, about, long_about = None, args_conflicts_with_subcommands = true)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -28,6 +28,7 @@ struct Cli {
 enum Command {
     /// Compress a random bidisperse packing from jamming onset through a
     /// ladder of target pressures; print the table of accepted states.
+    #[command(allow_negative_numbers = true)]
     Run(Box<run_cmd::RunArgs>),
     /// Contacts, rattlers, stress, pressure and moduli of a packing file.
     Moduli(moduli_cmd::ModuliArgs),
@@ -57,12 +58,47 @@ impl Failure {
     }
 }
 
+/// Parses the command line; usage errors become one line and exit code 2.
+fn parse() -> Result<Cli, ExitCode> {
+    match Cli::try_parse() {
+        Ok(cli) => Ok(cli),
+        Err(e) if !e.use_stderr() => {
+            // --help and --version.
+            let _ = e.print();
+            Err(ExitCode::SUCCESS)
+        }
+        Err(e) => {
+            let text = e.to_string();
+            let first = text.lines().next().unwrap_or("error: invalid arguments");
+            let first = first.strip_prefix("error: ").unwrap_or(first);
+            eprintln!("error: {first} (see --help)");
+            Err(ExitCode::from(2))
+        }
+    }
+}
+
+/// Writes `text` to stdout; a closed pipe (`| head`) is not an error.
+pub fn print_out(text: &str) -> Result<(), Failure> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(Failure::run(e)),
+        _ => Ok(()),
+    }
+}
+
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match parse() {
+        Ok(c) => c,
+        Err(code) => return code,
+    };
     // A plain `jamrec` is `jamrec run` on its defaults.
     let command = match cli.command {
         Some(c) => c,
-        None => match Cli::parse_from(["jamrec", "run"]).command {
+        None => match Cli::try_parse_from(["jamrec", "run"])
+            .ok()
+            .and_then(|c| c.command)
+        {
             Some(c) => c,
             None => return ExitCode::from(2),
         },

@@ -42,37 +42,44 @@ pub fn run(args: ModuliArgs) -> Result<(), Failure> {
     };
     if args.json {
         let text = serde_json::to_string_pretty(&report).map_err(Failure::run)?;
-        println!("{text}");
-        return Ok(());
+        return crate::print_out(&format!("{text}\n"));
     }
-    println!(
+    use std::fmt::Write;
+    let mut o = String::new();
+    let _ = writeln!(
+        o,
         "packing {} ({}D, N = {}, alpha = {})",
         args.packing.display(),
         file.dim,
         report.n,
         file.alpha
     );
-    println!("phi                    {:.12}", report.phi);
-    println!("contacts (all)         {}", report.n_contacts_all);
-    println!("rattlers               {}", report.n_rattlers);
-    println!("N' (non-rattlers)      {}", report.n_nonrattlers);
-    println!("N_c (backbone)         {}", report.n_contacts);
-    println!("N_c - N_c^0            {}", report.excess_contacts);
-    println!("energy                 {:.12e}", report.energy);
-    println!("stress (row-major)     {:?}", report.stress);
-    println!("pressure P             {:.12e}", report.pressure);
-    println!("shear stress Sigma     {:.12e}", report.shear_stress);
-    println!("G = G_a - G_n          {:.12e}", report.g);
-    println!("G_a                    {:.12e}", report.g_affine);
-    println!("G_n                    {:.12e}", report.g_nonaffine);
+    let _ = writeln!(o, "phi                    {:.12}", report.phi);
+    let _ = writeln!(o, "contacts (all)         {}", report.n_contacts_all);
+    let _ = writeln!(o, "rattlers               {}", report.n_rattlers);
+    let _ = writeln!(o, "N' (non-rattlers)      {}", report.n_nonrattlers);
+    let _ = writeln!(o, "N_c (backbone)         {}", report.n_contacts);
+    let _ = writeln!(o, "N_c - N_c^0            {}", report.excess_contacts);
+    let _ = writeln!(o, "energy                 {:.12e}", report.energy);
+    let _ = writeln!(o, "stress (row-major)     {:?}", report.stress);
+    let _ = writeln!(o, "pressure P             {:.12e}", report.pressure);
+    let _ = writeln!(o, "shear stress Sigma     {:.12e}", report.shear_stress);
+    let _ = writeln!(o, "G = G_a - G_n          {:.12e}", report.g);
+    let _ = writeln!(o, "G_a                    {:.12e}", report.g_affine);
+    let _ = writeln!(o, "G_n                    {:.12e}", report.g_nonaffine);
     match report.g_numeric {
-        Some(g) => println!("G numeric (dgamma {dgamma:e}) {g:.12e}"),
-        None => println!("G numeric              (skipped)"),
+        Some(g) => {
+            let _ = writeln!(o, "G numeric (dgamma {dgamma:e}) {g:.12e}");
+        }
+        None => {
+            let _ = writeln!(o, "G numeric              (skipped)");
+        }
     }
-    println!("B                      {:.12e}", report.bulk);
-    println!(
+    let _ = writeln!(o, "B                      {:.12e}", report.bulk);
+    let _ = writeln!(
+        o,
         "solver                 {} {}",
         report.solver, report.solver_note
     );
-    Ok(())
+    crate::print_out(&o)
 }

@@ -149,6 +149,15 @@ fn plan(args: RunArgs) -> Result<Plan, Failure> {
                 j.display()
             )));
         }
+        let own_dir = out_file
+            .parent()
+            .is_some_and(|d| same_path(&d.join("x"), &j.with_file_name("x")));
+        if resolved(j).is_none() && !own_dir {
+            return Err(Failure::input(anyhow::anyhow!(
+                "--jsonl {}: its directory does not exist",
+                j.display()
+            )));
+        }
     }
     for path in std::iter::once(&out_file).chain(jsonl.iter()) {
         if !force && path.exists() {
@@ -179,10 +188,41 @@ fn plan(args: RunArgs) -> Result<Plan, Failure> {
     })
 }
 
-/// Two paths naming the same file (compared after making them absolute).
+/// The path with its directory resolved (`..`, symlinks); the file itself
+/// need not exist. `None` when the directory does not exist.
+fn resolved(p: &Path) -> Option<PathBuf> {
+    let name = p.file_name()?;
+    let dir = match p.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    Some(dir.canonicalize().ok()?.join(name))
+}
+
+/// Absolute path with `.` and `..` removed lexically (for paths whose
+/// directories do not exist yet).
+fn lexical(p: &Path) -> PathBuf {
+    use std::path::Component;
+    let abs = std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+    let mut out = PathBuf::new();
+    for c in abs.components() {
+        match c {
+            Component::ParentDir => {
+                out.pop();
+            }
+            Component::CurDir => {}
+            other => out.push(other),
+        }
+    }
+    out
+}
+
+/// Two paths naming the same file.
 fn same_path(a: &Path, b: &Path) -> bool {
-    let abs = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
-    abs(a) == abs(b)
+    match (resolved(a), resolved(b)) {
+        (Some(a), Some(b)) => a == b,
+        _ => lexical(a) == lexical(b),
+    }
 }
 
 pub fn run(args: RunArgs) -> Result<(), Failure> {
@@ -196,10 +236,21 @@ pub fn run(args: RunArgs) -> Result<(), Failure> {
         })?;
     }
     let mut sinks = FanOut::new();
-    sinks.push(JsonlSink::create(&plan.out_file, plan.force).map_err(Failure::input)?);
+    let own = JsonlSink::create(&plan.out_file, plan.force).map_err(Failure::input)?;
     if let Some(j) = &plan.jsonl {
-        sinks.push(JsonlSink::create(j, plan.force).map_err(Failure::input)?);
+        match JsonlSink::create(j, plan.force) {
+            Ok(copy) => sinks.push(copy),
+            Err(e) => {
+                // Leave nothing behind: remove the recording just started.
+                if let Ok(p) = JsonlSink::partial_path(&plan.out_file) {
+                    drop(own);
+                    let _ = std::fs::remove_file(p);
+                }
+                return Err(Failure::input(e));
+            }
+        }
     }
+    sinks.push(own);
     let targets = plan.params.protocol.targets().len();
     sinks.push(ProgressSink::new(targets, plan.quiet));
     let result = match plan.params.dim {
@@ -209,11 +260,12 @@ pub fn run(args: RunArgs) -> Result<(), Failure> {
     match result {
         Ok(summary) => {
             sinks.finish().map_err(Failure::run)?;
-            if !plan.quiet {
-                table::print(&summary, plan.params.protocol.numeric_g);
-                println!("recording: {}", plan.out_file.display());
+            if plan.quiet {
+                return Ok(());
             }
-            Ok(())
+            let mut text = table::render(&summary, plan.params.protocol.numeric_g);
+            text.push_str(&format!("recording: {}\n", plan.out_file.display()));
+            crate::print_out(&text)
         }
         // The recording stays as <file>.partial: it holds everything up to the failure.
         Err(ProtocolError::InvalidParams(m)) => Err(Failure::input(anyhow::anyhow!(m))),

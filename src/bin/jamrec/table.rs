@@ -2,19 +2,23 @@
 
 use jamrec::protocol::RunSummary;
 
-/// Prints one row per accepted state.
-pub fn print(summary: &RunSummary, numeric: bool) {
-    println!("run {}", summary.run_id);
-    print!(
+/// One row per accepted state, as text.
+pub fn render(summary: &RunSummary, numeric: bool) -> String {
+    use std::fmt::Write;
+    let mut o = String::new();
+    let _ = writeln!(o, "run {}", summary.run_id);
+    let _ = write!(
+        o,
         "{:>4} {:>11} {:>14} {:>10} {:>8} {:>5} {:>13}",
         "k", "P_target", "P", "phi", "Nc-Nc0", "ratt", "G"
     );
     if numeric {
-        print!(" {:>13} {:>9}", "G_numeric", "rel.diff");
+        let _ = write!(o, " {:>13} {:>9}", "G_numeric", "rel.diff");
     }
-    println!(" {:>13} {:>4}", "B", "chg");
+    let _ = writeln!(o, " {:>13} {:>4}", "B", "chg");
     for r in &summary.rows {
-        print!(
+        let _ = write!(
+            o,
             "{:>4} {:>11.4e} {:>14.8e}{} {:>10.7} {:>8} {:>5} {:>13.6e}",
             r.index,
             r.target,
@@ -27,17 +31,25 @@ pub fn print(summary: &RunSummary, numeric: bool) {
         );
         if numeric {
             match r.g_numeric {
-                Some(gn) => print!(" {:>13.6e} {:>9.1e}", gn, ((gn - r.g) / r.g).abs()),
-                None => print!(" {:>13} {:>9}", "-", "-"),
+                Some(gn) => {
+                    let _ = write!(o, " {:>13.6e} {:>9.1e}", gn, ((gn - r.g) / r.g).abs());
+                }
+                None => {
+                    let _ = write!(o, " {:>13} {:>9}", "-", "-");
+                }
             }
         }
-        println!(" {:>13.6e} {:>4}", r.bulk, r.changes_below);
+        let _ = writeln!(o, " {:>13.6e} {:>4}", r.bulk, r.changes_below);
     }
     if summary.rows.iter().any(|r| r.window_missed) {
-        println!("* P jumped over the acceptance window (instability): first state above it");
+        let _ = writeln!(
+            o,
+            "* P jumped over the acceptance window (instability): first state above it"
+        );
     }
     let c = &summary.counters;
-    println!(
+    let _ = writeln!(
+        o,
         "{} states, {} contact changes, {} compression steps, {} minimizations, {} FIRE iterations, {} iteration caps, {:.2} s",
         summary.rows.len(),
         summary.n_changes,
@@ -47,4 +59,5 @@ pub fn print(summary: &RunSummary, numeric: bool) {
         c.iteration_caps,
         summary.wall_secs
     );
+    o
 }
