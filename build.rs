@@ -8,7 +8,12 @@ use std::path::PathBuf;
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let proto = "schemas/jamrec/v1/messages.proto";
     println!("cargo:rerun-if-changed={proto}");
-    let fds = protox::compile([proto], ["schemas"])?;
+    let mut fds = protox::compile([proto], ["schemas"])?;
+    // Comments and source positions are not needed to decode; without them
+    // the descriptor stored with every MCAP channel schema is a fifth as large.
+    for file in &mut fds.file {
+        file.source_code_info = None;
+    }
     let out = PathBuf::from(std::env::var("OUT_DIR")?);
     std::fs::write(
         out.join("jamrec_v1_descriptor.bin"),

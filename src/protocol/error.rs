@@ -51,6 +51,9 @@ pub enum ProtocolError {
         /// Interaction range plus neighbour skin.
         range: f64,
     },
+    /// A recording cannot be resumed.
+    #[error("cannot resume: {0}")]
+    Resume(String),
     /// A sink failed.
     #[error(transparent)]
     Record(#[from] RecordError),

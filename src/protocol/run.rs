@@ -18,6 +18,7 @@ use super::bracket::{Anchored, bracket_interval};
 use super::compress::{Aim, Reached, Search, predicted_dphi, reach_target, secant};
 use super::context::{Context, Counters};
 use super::messages::{StateLabel, displacement_field, packing_state, status_code};
+use super::resume::ResumePoint;
 use super::{ProtocolError, RunParams, Trial};
 use crate::energy::{ForceField, PowerLaw};
 use crate::msg;
@@ -77,6 +78,26 @@ pub fn run_trajectory<const D: usize>(
     params: &RunParams,
     sink: &mut dyn Sink,
 ) -> Result<RunSummary, ProtocolError> {
+    run_inner::<D>(params, sink, None)
+}
+
+/// Continues a recorded trajectory after the state of `point` (see
+/// [`resume_point`](super::resume_point)): re-emits the recording's messages
+/// up to that state, then runs the rest of the ladder. `params` must be the
+/// recording's own ([`params_from_header`](super::params_from_header)).
+pub fn resume_trajectory<const D: usize>(
+    params: &RunParams,
+    sink: &mut dyn Sink,
+    point: ResumePoint<D>,
+) -> Result<RunSummary, ProtocolError> {
+    run_inner::<D>(params, sink, Some(point))
+}
+
+fn run_inner<const D: usize>(
+    params: &RunParams,
+    sink: &mut dyn Sink,
+    mut resume: Option<ResumePoint<D>>,
+) -> Result<RunSummary, ProtocolError> {
     params.validate()?;
     if params.dim != D {
         return Err(ProtocolError::InvalidParams(format!(
@@ -99,62 +120,83 @@ pub fn run_trajectory<const D: usize>(
         0
     };
     let fire = &params.fire;
-    sink.emit(
-        &msg::RunHeader {
-            format: Some(msg::format_version()),
-            crate_version: env!("CARGO_PKG_VERSION").into(),
-            run_id: params.run_id(),
-            dim: D as u32,
-            n: params.n as u32,
-            alpha: params.alpha,
-            seed: params.seed,
-            pressure_min: p.pressure_min,
-            pressure_max: p.pressure_max,
-            per_decade: p.per_decade,
-            zeta: p.zeta,
-            numeric_g: p.numeric_g,
-            size_ratio: params.size_ratio,
-            phi_initial: p.phi_initial,
-            dphi_initial: p.dphi_initial,
-            fire: Some(msg::FireSettings {
-                dt_start: fire.dt_start,
-                dt_max: fire.dt_max,
-                n_min: fire.n_min,
-                f_inc: fire.f_inc,
-                f_dec: fire.f_dec,
-                alpha_start: fire.alpha_start,
-                f_alpha: fire.f_alpha,
-                force_tol_sq: fire.force_tol_sq,
-                unjammed_energy_per_particle: fire.unjammed_energy_per_particle,
-                max_iterations: fire.max_iterations,
-                neighbor_skin_permille: (NeighborParams::default().skin * 1000.0).round() as u32,
-                stall_window: fire.stall_window,
-                floor_factor: fire.floor_factor,
-            }),
-            bracket_rel_width: p.bracket_rel_width,
-            numeric_dgamma: p.numeric_dgamma,
-            pressure_targets: targets.clone(),
-            diameters: diameters.clone(),
-            command_line: params.command_line.clone(),
-            wall_start_unix_ms: wall_ms,
-            seed_alpha: if seeded { 2.0 } else { params.alpha },
-            seed_pressure: if seeded { p.seed_pressure } else { 0.0 },
+    if let Some(point) = resume.as_mut() {
+        for m in std::mem::take(&mut point.prefix) {
+            sink.emit(&m)?;
         }
-        .into(),
-    )?;
+        sink.flush()?;
+    } else {
+        sink.emit(
+            &msg::RunHeader {
+                format: Some(msg::format_version()),
+                crate_version: env!("CARGO_PKG_VERSION").into(),
+                run_id: params.run_id(),
+                dim: D as u32,
+                n: params.n as u32,
+                alpha: params.alpha,
+                seed: params.seed,
+                pressure_min: p.pressure_min,
+                pressure_max: p.pressure_max,
+                per_decade: p.per_decade,
+                zeta: p.zeta,
+                numeric_g: p.numeric_g,
+                size_ratio: params.size_ratio,
+                phi_initial: p.phi_initial,
+                dphi_initial: p.dphi_initial,
+                fire: Some(msg::FireSettings {
+                    dt_start: fire.dt_start,
+                    dt_max: fire.dt_max,
+                    n_min: fire.n_min,
+                    f_inc: fire.f_inc,
+                    f_dec: fire.f_dec,
+                    alpha_start: fire.alpha_start,
+                    f_alpha: fire.f_alpha,
+                    force_tol_sq: fire.force_tol_sq,
+                    unjammed_energy_per_particle: fire.unjammed_energy_per_particle,
+                    max_iterations: fire.max_iterations,
+                    neighbor_skin_permille: (NeighborParams::default().skin * 1000.0).round()
+                        as u32,
+                    stall_window: fire.stall_window,
+                    floor_factor: fire.floor_factor,
+                    dt_min: fire.dt_min,
+                }),
+                bracket_rel_width: p.bracket_rel_width,
+                numeric_dgamma: p.numeric_dgamma,
+                pressure_targets: targets.clone(),
+                diameters: diameters.clone(),
+                command_line: params.command_line.clone(),
+                wall_start_unix_ms: wall_ms,
+                seed_alpha: if seeded { 2.0 } else { params.alpha },
+                seed_pressure: if seeded { p.seed_pressure } else { 0.0 },
+                bracket_changes: p.bracket_changes,
+                max_changes_per_interval: p.max_changes_per_interval,
+                max_steps_per_target: p.max_steps_per_target,
+            }
+            .into(),
+        )?;
+    }
     let start_alpha = if seeded { 2.0 } else { params.alpha };
     let potential =
         PowerLaw::new(start_alpha).ok_or_else(|| ProtocolError::InvalidParams("alpha".into()))?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(params.seed);
     let packing = Packing::<D>::random(diameters, p.phi_initial, &mut rng);
     let field = ForceField::new(potential, packing.max_diameter(), NeighborParams::default());
+    let counters = resume
+        .as_ref()
+        .map(|r| r.counters.clone())
+        .unwrap_or_default();
     let mut ctx = Context {
         params,
         field,
         sink,
-        counters: Counters::default(),
+        counters,
     };
-    let (rows, n_changes, failure) = match ladder(&mut ctx, packing, &targets) {
+    if resume.is_some() {
+        let potential = PowerLaw::new(params.alpha)
+            .ok_or_else(|| ProtocolError::InvalidParams("alpha".into()))?;
+        ctx.field.set_potential(potential);
+    }
+    let (rows, n_changes, failure) = match ladder(&mut ctx, packing, &targets, resume) {
         Ok((rows, n)) => (rows, n, None),
         // A sink that fails cannot record the failure either.
         Err(e @ ProtocolError::Record(_)) => return Err(e),
@@ -251,7 +293,30 @@ fn ladder<const D: usize>(
     ctx: &mut Context<'_, D>,
     packing: Packing<D>,
     targets: &[f64],
+    resume: Option<ResumePoint<D>>,
 ) -> Result<LadderOut, ProtocolError> {
+    if let Some(point) = resume {
+        let ResumePoint {
+            k,
+            state,
+            slope,
+            rows,
+            n_changes,
+            ..
+        } = point;
+        let current = state.trial.clone();
+        return ladder_from(
+            ctx,
+            targets,
+            k + 1,
+            current,
+            Some(state),
+            slope,
+            rows,
+            n_changes,
+            0.0,
+        );
+    }
     let params = ctx.params;
     let p = &params.protocol;
     let seeded = params.alpha > 2.0;
@@ -262,7 +327,7 @@ fn ladder<const D: usize>(
     };
     let mut current = ctx.relax(packing)?;
     relaxed_step(ctx, &current, first_phase)?;
-    let mut slope: Option<f64> = None;
+    let slope: Option<f64> = None;
     let mut first_dphi = p.dphi_initial;
     if seeded {
         let aim = Aim {
@@ -299,11 +364,35 @@ fn ladder<const D: usize>(
             p.dphi_initial,
         );
     }
-    let mut rows = Vec::with_capacity(targets.len());
-    let mut prev: Option<Anchored<D>> = None;
-    let mut n_changes = 0u64;
+    ladder_from(
+        ctx,
+        targets,
+        0,
+        current,
+        None,
+        slope,
+        Vec::with_capacity(targets.len()),
+        0,
+        first_dphi,
+    )
+}
+
+/// The ladder from target `start` on, given the state before it.
+#[allow(clippy::too_many_arguments)]
+fn ladder_from<const D: usize>(
+    ctx: &mut Context<'_, D>,
+    targets: &[f64],
+    start: usize,
+    mut current: Trial<D>,
+    mut prev: Option<Anchored<D>>,
+    mut slope: Option<f64>,
+    mut rows: Vec<StateRow>,
+    mut n_changes: u64,
+    first_dphi: f64,
+) -> Result<LadderOut, ProtocolError> {
+    let p = &ctx.params.protocol;
     let mut skipped = 0u32;
-    for (k, &target) in targets.iter().enumerate() {
+    for (k, &target) in targets.iter().enumerate().skip(start) {
         if current.pressure() >= target && k > 0 {
             // A jump carried P past this target too.
             skipped += 1;

@@ -86,6 +86,52 @@ pub enum RecordError {
         /// The deserializer's error (it names the column).
         source: serde_json::Error,
     },
+    /// Writing or reading the MCAP container failed.
+    #[error("mcap error on {}", path.display())]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// The mcap crate's error.
+        source: mcap::McapError,
+    },
+    /// The file is empty.
+    #[error("{} is empty: not a recording", path.display())]
+    Empty {
+        /// The file.
+        path: PathBuf,
+    },
+    /// The file is not an MCAP file (bad magic).
+    #[error("{} is not an mcap recording (bad magic bytes)", path.display())]
+    Foreign {
+        /// The file.
+        path: PathBuf,
+    },
+    /// An MCAP file whose channels are not jamrec's.
+    #[error("{} is not a jamrec recording: {reason}", path.display())]
+    WrongSchema {
+        /// The file.
+        path: PathBuf,
+        /// What does not match.
+        reason: String,
+    },
+    /// The recording's format major version is not this reader's.
+    #[error("{} has recording format {found_major}.{found_minor}; this jamrec reads format {supported_major}.x", path.display())]
+    VersionMismatch {
+        /// The file.
+        path: PathBuf,
+        /// Major version found.
+        found_major: u32,
+        /// Minor version found.
+        found_minor: u32,
+        /// Major version supported.
+        supported_major: u32,
+    },
+    /// The Rerun SDK failed.
+    #[error("rerun: {reason}")]
+    Rerun {
+        /// What failed.
+        reason: String,
+    },
 }
 
 impl RecordError {

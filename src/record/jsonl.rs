@@ -50,35 +50,7 @@ impl JsonlSink {
     /// [`RecordError::InvalidPath`] if `path` has no file name,
     /// [`RecordError::Io`] if the partial file cannot be created.
     pub fn create(path: &Path, force: bool) -> Result<Self, RecordError> {
-        let partial = Self::partial_path(path)?;
-        if !force {
-            for existing in [path, partial.as_path()] {
-                match existing.try_exists() {
-                    Ok(false) => {}
-                    Ok(true) => {
-                        return Err(RecordError::Exists {
-                            path: existing.to_owned(),
-                        });
-                    }
-                    Err(source) => return Err(RecordError::io(existing, source)),
-                }
-            }
-        }
-        let mut options = OpenOptions::new();
-        options.write(true);
-        if force {
-            options.create(true).truncate(true);
-        } else {
-            options.create_new(true);
-        }
-        let file = options
-            .open(&partial)
-            .map_err(|source| match source.kind() {
-                ErrorKind::AlreadyExists => RecordError::Exists {
-                    path: partial.clone(),
-                },
-                _ => RecordError::io(&partial, source),
-            })?;
+        let (file, partial) = open_partial(path, force)?;
         Ok(Self {
             target: Target::File {
                 writer: BufWriter::new(file),
@@ -180,8 +152,44 @@ impl Sink for JsonlSink {
     }
 }
 
+/// Creates `<path>.partial` for a recording that will be renamed to `path`.
+/// Without `force` it refuses if `path` or `<path>.partial` exists; with
+/// `force` the partial file is truncated.
+pub(crate) fn open_partial(path: &Path, force: bool) -> Result<(File, PathBuf), RecordError> {
+    let partial = JsonlSink::partial_path(path)?;
+    if !force {
+        for existing in [path, partial.as_path()] {
+            match existing.try_exists() {
+                Ok(false) => {}
+                Ok(true) => {
+                    return Err(RecordError::Exists {
+                        path: existing.to_owned(),
+                    });
+                }
+                Err(source) => return Err(RecordError::io(existing, source)),
+            }
+        }
+    }
+    let mut options = OpenOptions::new();
+    options.write(true);
+    if force {
+        options.create(true).truncate(true);
+    } else {
+        options.create_new(true);
+    }
+    let file = options
+        .open(&partial)
+        .map_err(|source| match source.kind() {
+            ErrorKind::AlreadyExists => RecordError::Exists {
+                path: partial.clone(),
+            },
+            _ => RecordError::io(&partial, source),
+        })?;
+    Ok((file, partial))
+}
+
 /// Makes a rename in `path`'s directory durable (Unix; a no-op elsewhere).
-fn sync_parent_dir(path: &Path) -> Result<(), RecordError> {
+pub(crate) fn sync_parent_dir(path: &Path) -> Result<(), RecordError> {
     #[cfg(unix)]
     {
         let dir = match path.parent() {

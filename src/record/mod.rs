@@ -8,6 +8,10 @@
 //! - [`JsonlSink`] writes JSON Lines, one `{"topic": ..., "message": {...}}`
 //!   record per line, into `<path>.partial` until [`Sink::finish`] renames it;
 //!   [`read_jsonl`] reads such a file back.
+//! - [`McapSink`] writes the MCAP recording (one protobuf channel per topic,
+//!   zstd chunks, crash safe); [`read_recording`] reads it back, tolerating
+//!   an unfinished file.
+//! - [`RerunSink`] streams a run into Rerun (an `.rrd` file or a viewer).
 //!
 //! The sink contract: [`Sink::flush`] at every accepted state makes everything
 //! emitted so far durable, so a crash leaves a readable `.partial` record up to
@@ -15,12 +19,18 @@
 
 mod error;
 mod jsonl;
+mod mcap_reader;
+mod mcap_sink;
 mod message;
+mod rerun_sink;
 #[cfg(test)]
 mod samples;
 mod sink;
 
 pub use error::RecordError;
 pub use jsonl::{JsonlSink, read_jsonl};
+pub use mcap_reader::{ReadFilter, Recording, read_recording, read_recording_filtered};
+pub use mcap_sink::{McapOptions, McapSink};
 pub use message::{Message, TOPICS};
+pub use rerun_sink::{RerunSink, RerunTargets};
 pub use sink::{FanOut, MemorySink, NullSink, Sink};

@@ -110,6 +110,7 @@ pub(crate) fn all() -> Vec<Message> {
             neighbor_skin_permille: 300,
             stall_window: 500,
             floor_factor: 16.0,
+            dt_min: 0.001,
         }),
         bracket_rel_width: 1e-3,
         numeric_dgamma: 1e-7,
@@ -119,6 +120,9 @@ pub(crate) fn all() -> Vec<Message> {
         wall_start_unix_ms: 1_700_000_000_123,
         seed_alpha: 2.0,
         seed_pressure: 1e-7,
+        bracket_changes: true,
+        max_changes_per_interval: 64,
+        max_steps_per_target: 20_000,
     };
     let step = CompressionStep {
         step: 17,

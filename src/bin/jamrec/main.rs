@@ -6,10 +6,13 @@
 //! `--force`, overlapping output paths). Errors are one line on stderr.
 
 mod config;
+mod inspect_cmd;
 mod moduli_cmd;
+mod paths;
 mod progress;
 mod run_cmd;
 mod table;
+mod view_cmd;
 
 use std::process::ExitCode;
 
@@ -32,6 +35,10 @@ enum Command {
     Run(Box<run_cmd::RunArgs>),
     /// Contacts, rattlers, stress, pressure and moduli of a packing file.
     Moduli(moduli_cmd::ModuliArgs),
+    /// Turn a recording into a Rerun stream (an .rrd file or a viewer).
+    View(view_cmd::ViewArgs),
+    /// Summarize a recording: topics, counts, completeness, damage.
+    Inspect(inspect_cmd::InspectArgs),
 }
 
 /// An error with the exit code it maps to.
@@ -106,6 +113,8 @@ fn main() -> ExitCode {
     let result = match command {
         Command::Run(args) => run_cmd::run(*args),
         Command::Moduli(args) => moduli_cmd::run(args),
+        Command::View(args) => view_cmd::run(args),
+        Command::Inspect(args) => inspect_cmd::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,11 +1,17 @@
 //! `jamrec run`.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use clap::Args;
-use jamrec::protocol::{ProtocolError, RunParams, run_trajectory};
-use jamrec::record::{FanOut, JsonlSink, Sink};
+use jamrec::protocol::{
+    ProtocolError, RunParams, params_from_header, resume_point, resume_trajectory, run_trajectory,
+};
+use jamrec::record::{
+    FanOut, JsonlSink, McapOptions, McapSink, Message, RerunSink, RerunTargets, Sink,
+    read_recording,
+};
 
+use crate::paths::{resolved, same_path};
 use crate::{Failure, config, progress::ProgressSink, table};
 
 /// Flags of `jamrec run`. Every flag is also a key of `--config FILE.toml`
@@ -45,7 +51,7 @@ pub struct RunArgs {
     /// Write the messages as JSON Lines to FILE (in addition to the run's recording in --out)
     #[arg(long, value_name = "FILE")]
     jsonl: Option<PathBuf>,
-    /// Directory of the run's recording, <run-id>.jsonl [default: runs]
+    /// Directory of the run's recording, <run-id>.mcap [default: runs]
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
     /// Read settings from a TOML file (keys = flag names)
@@ -78,6 +84,57 @@ pub struct RunArgs {
     /// No progress bar and no table
     #[arg(long, short)]
     quiet: bool,
+    /// Also stream the run into a Rerun recording file
+    #[arg(long, value_name = "FILE.rrd")]
+    rerun_save: Option<PathBuf>,
+    /// Also stream the run into a local Rerun viewer (needs `rerun` on PATH)
+    #[arg(long)]
+    rerun_spawn: bool,
+    /// Also stream the run into a Rerun viewer at URL (rerun+http://HOST:9876/proxy)
+    #[arg(long, value_name = "URL")]
+    rerun_connect: Option<String>,
+    /// Continue (or fork) the compression recorded in RUN.mcap (complete or
+    /// crashed) with the recording's own parameters; the new recording holds
+    /// the same messages as an uninterrupted run
+    #[arg(long, value_name = "RUN.mcap")]
+    resume_from: Option<PathBuf>,
+    /// With --resume-from: the accepted state to continue from [default: the last complete one]
+    #[arg(long, value_name = "K", requires = "resume_from")]
+    from_state: Option<usize>,
+}
+
+impl RunArgs {
+    /// Flags that set physics; they cannot be combined with --resume-from.
+    fn physics_flags(&self) -> Vec<&'static str> {
+        let mut v = Vec::new();
+        let checks: [(&'static str, bool); 16] = [
+            ("--dim", self.dim.is_some()),
+            ("--n", self.n.is_some()),
+            ("--alpha", self.alpha.is_some()),
+            ("--seed", self.seed.is_some()),
+            ("--p-min", self.p_min.is_some()),
+            ("--p-max", self.p_max.is_some()),
+            ("--per-decade", self.per_decade.is_some()),
+            ("--zeta", self.zeta.is_some()),
+            ("--numeric-g", self.numeric_g),
+            ("--numeric-dgamma", self.numeric_dgamma.is_some()),
+            ("--seed-pressure", self.seed_pressure.is_some()),
+            ("--bracket-width", self.bracket_width.is_some()),
+            ("--no-brackets", self.no_brackets),
+            ("--dphi-initial", self.dphi_initial.is_some()),
+            ("--max-fire-iterations", self.max_fire_iterations.is_some()),
+            ("--size-ratio", self.size_ratio.is_some()),
+        ];
+        for (name, set) in checks {
+            if set {
+                v.push(name);
+            }
+        }
+        if self.config.is_some() {
+            v.push("--config");
+        }
+        v
+    }
 }
 
 /// Validated settings of a run.
@@ -87,9 +144,27 @@ struct Plan {
     jsonl: Option<PathBuf>,
     force: bool,
     quiet: bool,
+    rerun: RerunTargets,
+    /// Messages of the recording resumed from, and the state to continue after.
+    resume: Option<(Vec<Message>, Option<usize>)>,
 }
 
 fn plan(args: RunArgs) -> Result<Plan, Failure> {
+    let mut resume = None;
+    if let Some(from) = &args.resume_from {
+        let flags = args.physics_flags();
+        if !flags.is_empty() {
+            return Err(Failure::input(anyhow::anyhow!(
+                "--resume-from uses the recording's own parameters; remove {}",
+                flags.join(", ")
+            )));
+        }
+        let rec = read_recording(from).map_err(Failure::input)?;
+        if let Some(d) = &rec.damage {
+            eprintln!("note: {}: {d}", from.display());
+        }
+        resume = Some((rec.messages, args.from_state));
+    }
     let cfg = match &args.config {
         Some(p) => config::load(p).map_err(Failure::input)?,
         None => config::RunConfig::default(),
@@ -99,47 +174,63 @@ fn plan(args: RunArgs) -> Result<Plan, Failure> {
     let alpha = args.alpha.or(cfg.alpha).unwrap_or(2.0);
     let seed = args.seed.or(cfg.seed).unwrap_or(1);
     let mut params = RunParams::new(dim, n, alpha, seed);
-    let p = &mut params.protocol;
-    if let Some(v) = args.p_min.or(cfg.p_min) {
-        p.pressure_min = v;
+    if let Some((messages, _)) = &resume {
+        let header = messages.iter().find_map(|m| {
+            if let Message::Header(h) = m {
+                Some(h)
+            } else {
+                None
+            }
+        });
+        let header = header
+            .ok_or_else(|| Failure::input(anyhow::anyhow!("the recording has no run header")))?;
+        params = params_from_header(header).map_err(Failure::input)?;
     }
-    if let Some(v) = args.p_max.or(cfg.p_max) {
-        p.pressure_max = v;
-    }
-    if let Some(v) = args.per_decade.or(cfg.per_decade) {
-        p.per_decade = v;
-    }
-    if let Some(v) = args.zeta.or(cfg.zeta) {
-        p.zeta = v;
-    }
-    if let Some(v) = args.seed_pressure.or(cfg.seed_pressure) {
-        p.seed_pressure = v;
-    }
-    if let Some(v) = args.bracket_width.or(cfg.bracket_width) {
-        p.bracket_rel_width = v;
-    }
-    if let Some(v) = args.dphi_initial.or(cfg.dphi_initial) {
-        p.dphi_initial = v;
-    }
-    if let Some(v) = args.numeric_dgamma.or(cfg.numeric_dgamma) {
-        p.numeric_dgamma = v;
-    }
-    p.numeric_g = args.numeric_g || cfg.numeric_g.unwrap_or(false);
-    p.bracket_changes = !(args.no_brackets || cfg.no_brackets.unwrap_or(false));
-    if let Some(v) = args.max_fire_iterations.or(cfg.max_fire_iterations) {
-        params.fire.max_iterations = v;
-    }
-    if let Some(v) = args.size_ratio.or(cfg.size_ratio) {
-        params.size_ratio = v;
+    if resume.is_none() {
+        let p = &mut params.protocol;
+        if let Some(v) = args.p_min.or(cfg.p_min) {
+            p.pressure_min = v;
+        }
+        if let Some(v) = args.p_max.or(cfg.p_max) {
+            p.pressure_max = v;
+        }
+        if let Some(v) = args.per_decade.or(cfg.per_decade) {
+            p.per_decade = v;
+        }
+        if let Some(v) = args.zeta.or(cfg.zeta) {
+            p.zeta = v;
+        }
+        if let Some(v) = args.seed_pressure.or(cfg.seed_pressure) {
+            p.seed_pressure = v;
+        }
+        if let Some(v) = args.bracket_width.or(cfg.bracket_width) {
+            p.bracket_rel_width = v;
+        }
+        if let Some(v) = args.dphi_initial.or(cfg.dphi_initial) {
+            p.dphi_initial = v;
+        }
+        if let Some(v) = args.numeric_dgamma.or(cfg.numeric_dgamma) {
+            p.numeric_dgamma = v;
+        }
+        p.numeric_g = args.numeric_g || cfg.numeric_g.unwrap_or(false);
+        p.bracket_changes = !(args.no_brackets || cfg.no_brackets.unwrap_or(false));
+        if let Some(v) = args.max_fire_iterations.or(cfg.max_fire_iterations) {
+            params.fire.max_iterations = v;
+        }
+        if let Some(v) = args.size_ratio.or(cfg.size_ratio) {
+            params.size_ratio = v;
+        }
     }
     params.no_timings = args.no_timings || cfg.no_timings.unwrap_or(false);
-    params.command_line = std::env::args().collect::<Vec<_>>().join(" ");
+    if resume.is_none() {
+        params.command_line = std::env::args().collect::<Vec<_>>().join(" ");
+    }
     params.validate().map_err(Failure::input)?;
     let out_dir = args
         .out
         .or(cfg.out)
         .unwrap_or_else(|| PathBuf::from("runs"));
-    let out_file = out_dir.join(format!("{}.jsonl", params.run_id()));
+    let out_file = out_dir.join(format!("{}.mcap", params.run_id()));
     let jsonl = args.jsonl.or(cfg.jsonl);
     let force = args.force || cfg.force.unwrap_or(false);
     if let Some(j) = &jsonl {
@@ -159,7 +250,48 @@ fn plan(args: RunArgs) -> Result<Plan, Failure> {
             )));
         }
     }
+    let rerun = RerunTargets {
+        save: args.rerun_save.clone(),
+        spawn: args.rerun_spawn,
+        connect: args.rerun_connect.clone(),
+    };
+    if let Some(r) = &rerun.save {
+        if same_path(r, &out_file) || jsonl.as_ref().is_some_and(|j| same_path(j, r)) {
+            return Err(Failure::input(anyhow::anyhow!(
+                "--rerun-save {} overlaps another output",
+                r.display()
+            )));
+        }
+        if !force && r.exists() {
+            return Err(Failure::input(anyhow::anyhow!(
+                "{} exists (use --force to overwrite)",
+                r.display()
+            )));
+        }
+        if resolved(r).is_none() {
+            return Err(Failure::input(anyhow::anyhow!(
+                "--rerun-save {}: its directory does not exist",
+                r.display()
+            )));
+        }
+    }
+    // Resuming a crashed run into its own name: its .partial is the input,
+    // fully read already and re-emitted first, so it may be replaced.
+    let mut force_partial = false;
+    if let (Some(from), Some(_)) = (&args.resume_from, &resume) {
+        let partial = JsonlSink::partial_path(&out_file).map_err(Failure::input)?;
+        if same_path(from, &out_file) && !force {
+            return Err(Failure::input(anyhow::anyhow!(
+                "{} is the recording resumed from; fork it into another --out or use --force",
+                from.display()
+            )));
+        }
+        force_partial = same_path(from, &partial);
+    }
     for path in std::iter::once(&out_file).chain(jsonl.iter()) {
+        if force_partial && path == &out_file {
+            continue;
+        }
         if !force && path.exists() {
             return Err(Failure::input(anyhow::anyhow!(
                 "{} exists (use --force to overwrite)",
@@ -183,45 +315,18 @@ fn plan(args: RunArgs) -> Result<Plan, Failure> {
         params,
         out_file,
         jsonl,
-        force,
+        force: force || force_partial,
         quiet: args.quiet || cfg.quiet.unwrap_or(false),
+        rerun,
+        resume,
     })
 }
 
-/// The path with its directory resolved (`..`, symlinks); the file itself
-/// need not exist. `None` when the directory does not exist.
-fn resolved(p: &Path) -> Option<PathBuf> {
-    let name = p.file_name()?;
-    let dir = match p.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
-    Some(dir.canonicalize().ok()?.join(name))
-}
-
-/// Absolute path with `.` and `..` removed lexically (for paths whose
-/// directories do not exist yet).
-fn lexical(p: &Path) -> PathBuf {
-    use std::path::Component;
-    let abs = std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
-    let mut out = PathBuf::new();
-    for c in abs.components() {
-        match c {
-            Component::ParentDir => {
-                out.pop();
-            }
-            Component::CurDir => {}
-            other => out.push(other),
-        }
-    }
-    out
-}
-
-/// Two paths naming the same file.
-fn same_path(a: &Path, b: &Path) -> bool {
-    match (resolved(a), resolved(b)) {
-        (Some(a), Some(b)) => a == b,
-        _ => lexical(a) == lexical(b),
+/// Removes the partial files of sinks created so far (bad input: nothing
+/// may be left behind).
+fn discard(partials: &[PathBuf]) {
+    for p in partials {
+        let _ = std::fs::remove_file(p);
     }
 }
 
@@ -236,26 +341,52 @@ pub fn run(args: RunArgs) -> Result<(), Failure> {
         })?;
     }
     let mut sinks = FanOut::new();
-    let own = JsonlSink::create(&plan.out_file, plan.force).map_err(Failure::input)?;
+    let timings = !plan.params.no_timings;
+    let options = McapOptions {
+        flush_secs: timings.then_some(10.0),
+        wall_clock: timings,
+        ..McapOptions::default()
+    };
+    let own = McapSink::create(&plan.out_file, plan.force, options).map_err(Failure::input)?;
+    let mut partials = vec![own.path().to_path_buf()];
+    sinks.push(own);
     if let Some(j) = &plan.jsonl {
         match JsonlSink::create(j, plan.force) {
-            Ok(copy) => sinks.push(copy),
+            Ok(copy) => {
+                partials.push(copy.path().to_path_buf());
+                sinks.push(copy);
+            }
             Err(e) => {
-                // Leave nothing behind: remove the recording just started.
-                if let Ok(p) = JsonlSink::partial_path(&plan.out_file) {
-                    drop(own);
-                    let _ = std::fs::remove_file(p);
-                }
+                drop(sinks);
+                discard(&partials);
                 return Err(Failure::input(e));
             }
         }
     }
-    sinks.push(own);
+    if plan.rerun.any() {
+        match RerunSink::new(&plan.rerun, plan.params.dim, "jamrec") {
+            Ok(r) => sinks.push(r),
+            Err(e) => {
+                drop(sinks);
+                discard(&partials);
+                return Err(Failure::input(e));
+            }
+        }
+    }
     let targets = plan.params.protocol.targets().len();
     sinks.push(ProgressSink::new(targets, plan.quiet));
-    let result = match plan.params.dim {
-        2 => run_trajectory::<2>(&plan.params, &mut sinks),
-        _ => run_trajectory::<3>(&plan.params, &mut sinks),
+    let p = &plan.params;
+    let result = match (&plan.resume, p.dim) {
+        (None, 2) => run_trajectory::<2>(p, &mut sinks),
+        (None, _) => run_trajectory::<3>(p, &mut sinks),
+        (Some((messages, k)), 2) => match resume_point::<2>(messages, p, *k) {
+            Ok(point) => resume_trajectory::<2>(p, &mut sinks, point),
+            Err(e) => Err(e),
+        },
+        (Some((messages, k)), _) => match resume_point::<3>(messages, p, *k) {
+            Ok(point) => resume_trajectory::<3>(p, &mut sinks, point),
+            Err(e) => Err(e),
+        },
     };
     match result {
         Ok(summary) => {
@@ -267,8 +398,13 @@ pub fn run(args: RunArgs) -> Result<(), Failure> {
             text.push_str(&format!("recording: {}\n", plan.out_file.display()));
             crate::print_out(&text)
         }
+        // Nothing was simulated: leave nothing behind.
+        Err(e @ (ProtocolError::InvalidParams(_) | ProtocolError::Resume(_))) => {
+            drop(sinks);
+            discard(&partials);
+            Err(Failure::input(e))
+        }
         // The recording stays as <file>.partial: it holds everything up to the failure.
-        Err(ProtocolError::InvalidParams(m)) => Err(Failure::input(anyhow::anyhow!(m))),
         Err(e) => Err(Failure::run(e)),
     }
 }

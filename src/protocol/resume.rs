@@ -1,0 +1,284 @@
+//! Resuming or forking a trajectory from a recorded accepted state.
+//!
+//! Everything the protocol carries from one target to the next is in the
+//! recording: the accepted state's raw positions, box and minimizer outcome;
+//! the previous accepted state's `(phi, P)` (the secant slope of the next
+//! step); the step clock, the change counter and the counters of the run end.
+//! The continuation re-emits the recording's messages up to and including the
+//! processing of state `K` (its moduli, displacement and contact changes),
+//! then continues with target `K + 1`, so the new recording carries the same
+//! payloads as an uninterrupted run (wall-clock fields aside). This works
+//! because nothing else is history dependent: the neighbour list is rebuilt at
+//! every change of the box, i.e. at the start of every minimization.
+
+use super::bracket::Anchored;
+use super::context::Counters;
+use super::run::StateRow;
+use super::{ProtocolError, ProtocolParams, RunParams, Trial};
+use crate::energy::{ForceField, PowerLaw};
+use crate::minimize::{FireParams, FireReport, MinimizerStatus};
+use crate::msg;
+use crate::record::Message;
+use crate::space::{NeighborParams, Packing, SimBox, Vector};
+
+/// The state of a trajectory after processing accepted state `k`.
+#[derive(Clone, Debug)]
+pub struct ResumePoint<const D: usize> {
+    /// Messages to re-emit first (header to the end of state `k`).
+    pub prefix: Vec<Message>,
+    /// Ladder index of the state resumed from.
+    pub k: usize,
+    /// The accepted state `k`.
+    pub state: Anchored<D>,
+    /// Secant slope for the next target.
+    pub slope: Option<f64>,
+    /// Counters up to here (timings zero).
+    pub counters: Counters,
+    /// Rows of the states up to `k`.
+    pub rows: Vec<StateRow>,
+    /// Contact changes so far.
+    pub n_changes: u64,
+}
+
+fn bad(m: impl Into<String>) -> ProtocolError {
+    ProtocolError::Resume(m.into())
+}
+
+/// The run parameters a header records.
+pub fn params_from_header(h: &msg::RunHeader) -> Result<RunParams, ProtocolError> {
+    let f = h
+        .fire
+        .as_ref()
+        .ok_or_else(|| bad("header has no FIRE settings"))?;
+    let mut p = RunParams::new(h.dim as usize, h.n as usize, h.alpha, h.seed);
+    p.size_ratio = h.size_ratio;
+    p.diameters = Some(h.diameters.clone());
+    p.protocol = ProtocolParams {
+        pressure_min: h.pressure_min,
+        pressure_max: h.pressure_max,
+        per_decade: h.per_decade,
+        zeta: h.zeta,
+        phi_initial: h.phi_initial,
+        dphi_initial: h.dphi_initial,
+        bracket_rel_width: h.bracket_rel_width,
+        bracket_changes: h.bracket_changes,
+        max_changes_per_interval: h.max_changes_per_interval,
+        max_steps_per_target: h.max_steps_per_target,
+        seed_pressure: if h.alpha > 2.0 {
+            h.seed_pressure
+        } else {
+            ProtocolParams::for_alpha(h.alpha).seed_pressure
+        },
+        numeric_dgamma: h.numeric_dgamma,
+        numeric_g: h.numeric_g,
+    };
+    p.fire = FireParams {
+        dt_start: f.dt_start,
+        dt_max: f.dt_max,
+        dt_min: f.dt_min,
+        n_min: f.n_min,
+        f_inc: f.f_inc,
+        f_dec: f.f_dec,
+        alpha_start: f.alpha_start,
+        f_alpha: f.f_alpha,
+        force_tol_sq: f.force_tol_sq,
+        unjammed_energy_per_particle: f.unjammed_energy_per_particle,
+        max_iterations: f.max_iterations,
+        stall_window: f.stall_window,
+        floor_factor: f.floor_factor,
+    };
+    p.command_line = h.command_line.clone();
+    // A recording made with --no-timings continues without timings.
+    p.no_timings = h.wall_start_unix_ms == 0;
+    p.validate()?;
+    if p.protocol.targets() != h.pressure_targets {
+        return Err(bad(
+            "the header's target ladder does not match its parameters",
+        ));
+    }
+    Ok(p)
+}
+
+fn status(code: i32) -> MinimizerStatus {
+    match msg::MinimizerStatus::try_from(code) {
+        Ok(msg::MinimizerStatus::Unjammed) => MinimizerStatus::Unjammed,
+        Ok(msg::MinimizerStatus::IterationCap) => MinimizerStatus::IterationCap,
+        Ok(msg::MinimizerStatus::PrecisionFloor) => MinimizerStatus::PrecisionFloor,
+        _ => MinimizerStatus::Converged,
+    }
+}
+
+/// Rebuilds the state of a recorded run after ladder state `from_state`
+/// (default: the last complete one).
+pub fn resume_point<const D: usize>(
+    messages: &[Message],
+    params: &RunParams,
+    from_state: Option<usize>,
+) -> Result<ResumePoint<D>, ProtocolError> {
+    let is_ladder_state =
+        |m: &Message| matches!(m, Message::State(s) if s.phase == msg::Phase::Ladder as i32);
+    // A state is complete when its processing ended: the next target's first
+    // step, a later state, or the run end follows it.
+    let mut complete: Vec<usize> = Vec::new();
+    let mut open: Option<usize> = None;
+    for m in messages {
+        match m {
+            Message::State(s) if is_ladder_state(m) => {
+                if let Some(k) = open.replace(s.target_index as usize) {
+                    complete.push(k);
+                }
+            }
+            Message::Step(s) if s.phase == msg::Phase::Ladder as i32 => {
+                if let Some(k) = open {
+                    if s.target_index as usize > k {
+                        complete.push(k);
+                        open = None;
+                    }
+                }
+            }
+            Message::End(_) => {
+                if let Some(k) = open.take() {
+                    complete.push(k);
+                }
+            }
+            _ => {}
+        }
+    }
+    let k = match from_state {
+        Some(k) if complete.contains(&k) => k,
+        Some(k) => {
+            return Err(bad(format!(
+                "state {k} is not a complete accepted state of the recording"
+            )));
+        }
+        None => *complete
+            .last()
+            .ok_or_else(|| bad("the recording has no complete accepted state"))?,
+    };
+    // The prefix: everything before the first message of a later target.
+    let end = messages
+        .iter()
+        .position(|m| match m {
+            Message::Step(s) => s.phase == msg::Phase::Ladder as i32 && s.target_index as usize > k,
+            Message::State(s) => is_ladder_state(m) && s.target_index as usize > k,
+            Message::End(_) => true,
+            _ => false,
+        })
+        .unwrap_or(messages.len());
+    let mut counters = Counters::default();
+    let mut rows: Vec<StateRow> = Vec::new();
+    let mut n_changes = 0u64;
+    let mut last_overshoot0: Option<(f64, f64)> = None;
+    let mut states: Vec<&msg::PackingState> = Vec::new();
+    let count_moduli = |m: &msg::Moduli, c: &mut Counters| {
+        if m.solver != msg::Solver::SparseCholesky as i32 {
+            c.solver_fallbacks += 1;
+        }
+    };
+    for m in &messages[..end] {
+        match m {
+            Message::Step(s) => {
+                counters.steps = counters.steps.max(s.step + 1);
+                counters.minimizations += 1;
+                counters.fire_iterations += s.fire_iterations;
+                if s.minimizer_status == msg::MinimizerStatus::IterationCap as i32 {
+                    counters.iteration_caps += 1;
+                }
+                if s.phase == msg::Phase::Ladder as i32
+                    && s.target_index == 0
+                    && s.outcome == msg::StepOutcome::Overshoot as i32
+                {
+                    last_overshoot0 = Some((s.phi, s.pressure));
+                }
+            }
+            Message::State(s) if is_ladder_state(m) => {
+                states.push(s);
+                rows.push(StateRow {
+                    index: s.target_index as usize,
+                    target: s.pressure_target,
+                    pressure: s.pressure,
+                    phi: s.phi,
+                    excess_contacts: i64::from(s.excess_contacts),
+                    n_rattlers: s.rattlers.len(),
+                    g: f64::NAN,
+                    g_numeric: None,
+                    bulk: f64::NAN,
+                    changes_below: 0,
+                    window_missed: s.window_missed,
+                });
+            }
+            Message::Moduli(md) if md.phase == msg::Phase::Ladder as i32 => {
+                count_moduli(md, &mut counters);
+                if let Some(row) = rows.last_mut() {
+                    row.g = md.g;
+                    row.g_numeric = md.g_numeric;
+                    row.bulk = md.bulk;
+                }
+            }
+            Message::Change(c) => {
+                n_changes += 1;
+                for md in [&c.lower_moduli, &c.upper_moduli].into_iter().flatten() {
+                    count_moduli(md, &mut counters);
+                }
+                if let Some(row) = rows.iter_mut().find(|r| r.index as u64 == c.to_state_index) {
+                    row.changes_below += 1;
+                }
+            }
+            _ => {}
+        }
+    }
+    let s = *states
+        .last()
+        .ok_or_else(|| bad("no accepted state before the resume point"))?;
+    if s.dim as usize != D || s.positions.len() != D * params.n || s.diameters.len() != params.n {
+        return Err(bad(format!(
+            "state {k} does not match the header's dimension and particle count"
+        )));
+    }
+    let packing = Packing::<D> {
+        positions: s
+            .positions
+            .chunks(D)
+            .map(Vector::<D>::from_column_slice)
+            .collect(),
+        diameters: s.diameters.clone(),
+        sim_box: SimBox {
+            box_len: s.box_len,
+            strain: s.strain,
+        },
+    };
+    let potential = PowerLaw::new(params.alpha).ok_or_else(|| bad("alpha"))?;
+    let mut field =
+        ForceField::<D>::new(potential, packing.max_diameter(), NeighborParams::default());
+    let report = FireReport {
+        status: status(s.minimizer_status),
+        iterations: 0,
+        energy: s.energy,
+        mean_force_sq: s.mean_force_sq,
+    };
+    let trial = Trial::measure(packing, report, &mut field);
+    if trial.pressure().to_bits() != s.pressure.to_bits() {
+        return Err(bad(format!(
+            "state {k} does not reproduce its recorded pressure: recorded with another build?"
+        )));
+    }
+    let slope = if states.len() >= 2 {
+        let p = states[states.len() - 2];
+        super::compress::secant((p.phi, p.pressure), (trial.phi(), trial.pressure()))
+    } else {
+        last_overshoot0.and_then(|o| super::compress::secant((trial.phi(), trial.pressure()), o))
+    };
+    Ok(ResumePoint {
+        prefix: messages[..end].to_vec(),
+        k,
+        state: Anchored {
+            trial,
+            target: s.pressure_target,
+            step: s.step,
+        },
+        slope,
+        counters,
+        rows,
+        n_changes,
+    })
+}
