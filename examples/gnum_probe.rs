@@ -13,13 +13,31 @@ fn main() {
         r.protocol.bracket_changes = false;
         let mut sink = MemorySink::new();
         run_trajectory::<2>(&r, &mut sink).unwrap();
-        let s = sink.messages().iter().find_map(|m| if let Message::State(s) = m { Some(s.clone()) } else { None }).unwrap();
+        let s = sink
+            .messages()
+            .iter()
+            .find_map(|m| {
+                if let Message::State(s) = m {
+                    Some(s.clone())
+                } else {
+                    None
+                }
+            })
+            .unwrap();
         let p = Packing::<2> {
-            positions: s.positions.chunks(2).map(Vector::<2>::from_column_slice).collect(),
+            positions: s
+                .positions
+                .chunks(2)
+                .map(Vector::<2>::from_column_slice)
+                .collect(),
             diameters: s.diameters.clone(),
-            sim_box: SimBox { box_len: s.box_len, strain: 0.0 },
+            sim_box: SimBox {
+                box_len: s.box_len,
+                strain: 0.0,
+            },
         };
-        let mut ff = ForceField::<2>::new(PowerLaw::new(2.0).unwrap(), 1.4, NeighborParams::default());
+        let mut ff =
+            ForceField::<2>::new(PowerLaw::new(2.0).unwrap(), 1.4, NeighborParams::default());
         let obs = Observables::measure(&p, &mut ff);
         let m = analytic_moduli(&obs, p.sim_box.volume(), &ModuliParams::default());
         let v = p.sim_box.volume();
@@ -29,7 +47,12 @@ fn main() {
             q.shear_by(h);
             let rep = minimize(&mut q, &mut ff, &fire);
             let o = Observables::measure(&q, &mut ff);
-            (o.shear_stress, ff.energy(&q), rep.mean_force_sq, o.n_contacts)
+            (
+                o.shear_stress,
+                ff.energy(&q),
+                rep.mean_force_sq,
+                o.n_contacts,
+            )
         };
         let (s0, u0, _, _) = relaxed(0.0);
         println!("seed {seed}: G analytic {:.9e}  Ga {:.3e}", m.g, m.g_affine);
@@ -38,8 +61,14 @@ fn main() {
             let (sm, um, fm, nm) = relaxed(-h);
             let g_s = (sp - sm) / (2.0 * h);
             let g_u = (up - 2.0 * u0 + um) / (h * h * v);
-            println!("  h {h:e}: sigma-slope {:.9e} (rel {:.1e})  energy-curv {:.9e} (rel {:.1e}) nc {np} {nm} {} f {fp:.0e} {fm:.0e} s0 {s0:.2e}",
-                g_s, ((g_s - m.g) / m.g).abs(), g_u, ((g_u - m.g) / m.g).abs(), obs.n_contacts);
+            println!(
+                "  h {h:e}: sigma-slope {:.9e} (rel {:.1e})  energy-curv {:.9e} (rel {:.1e}) nc {np} {nm} {} f {fp:.0e} {fm:.0e} s0 {s0:.2e}",
+                g_s,
+                ((g_s - m.g) / m.g).abs(),
+                g_u,
+                ((g_u - m.g) / m.g).abs(),
+                obs.n_contacts
+            );
         }
     }
 }
