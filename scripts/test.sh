@@ -1,14 +1,22 @@
 #!/usr/bin/env bash
 # The whole test suite, in the one build profile shared with the binary
 # (release: the dependency tree is compiled once). Run from anywhere.
+#
+# 1. cargo tests (unit, integration, CLI at the process boundary);
+# 2. the Python side (scripts/python-tests.sh: a venv with mcap,
+#    mcap-protobuf-support, rerun-sdk 0.36.3, pyarrow, polars, duckdb);
+# 3. the viewer screenshot (tests/viewer/screenshot.sh: rerun --serve-web and
+#    headless Chromium, installed with apt-get if missing);
+# 4. the default run, end to end.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/jamrec-target}"
 cargo build --release --locked --all-targets
 cargo test --release --locked -- --test-threads="${JAMREC_TEST_THREADS:-2}"
-# The default run must work from a fresh clone, end to end.
+scripts/python-tests.sh
+tests/viewer/screenshot.sh
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 "$CARGO_TARGET_DIR/release/jamrec" run --out "$out" --quiet
-test -s "$out/d2-n32-a2000-s1.jsonl"
+"$CARGO_TARGET_DIR/release/jamrec" inspect "$out/d2-n32-a2000-s1.mcap" | grep -q ", complete"
 echo "scripts/test.sh: all tests passed"

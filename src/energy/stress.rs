@@ -49,7 +49,7 @@ impl<const D: usize> Observables<D> {
             stress += f * c.rij.transpose();
         }
         stress /= packing.sim_box.volume();
-        let energy = contacts.iter().map(|c| c.terms.energy).sum();
+        let energy = contacts.iter().fold(0.0, |u, c| u + c.terms.energy);
         Self {
             n_contacts: backbone.len(),
             n_isostatic: isostatic_count(D, n_nonrattlers),

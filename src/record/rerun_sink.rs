@@ -260,9 +260,11 @@ impl RerunSink {
             self.rec
                 .log(
                     "packing/contacts",
+                    // Above the disks (default draw order 30), so the network shows.
                     &rerun::LineStrips2D::new(s2)
                         .with_radii(widths)
-                        .with_colors([red]),
+                        .with_colors([red])
+                        .with_draw_order(40.0),
                 )
                 .map_err(rerr)?;
             // The sheared cell: a parallelogram with the Lees-Edwards offset.
@@ -325,7 +327,8 @@ impl RerunSink {
                     "packing/displacement",
                     &rerun::Arrows2D::from_vectors(v)
                         .with_origins(o)
-                        .with_colors([green]),
+                        .with_colors([green])
+                        .with_draw_order(45.0),
                 )
                 .map_err(rerr)
         }
