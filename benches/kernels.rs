@@ -25,6 +25,10 @@
 //!   minimizations and FIRE iterations by minimizer status;
 //! - `gmem N`: (child mode) peak RSS of one `analytic_moduli` at 2D N.
 //!
+//! Environment: `JAMREC_BENCH_GMOD_NMAX` (largest N of `gmod`),
+//! `JAMREC_BENCH_FAER_SEQ` (faer without rayon), `JAMREC_BENCH_RELAX_CAP`
+//! (FIRE cap of the `gmod` inputs), `JAMREC_BENCH_STALL`, `JAMREC_BENCH_CACHE`.
+//!
 //! Timing: one warm-up of at least 0.1 s, then 5 samples of at least 0.1 s
 //! each (3 to 5 single calls when one call exceeds 0.1 s); the median sample
 //! is reported. Inputs are seeded (ChaCha8) and relaxed packings are cached
@@ -724,10 +728,14 @@ fn group_gmod(cmd: &str) {
          residual = final ((1/N) sum|f|)^2. Timed: `analytic_moduli(&obs, volume, &default)` \
          (backbone, Xi, triplets, CSC, AMD + sparse Cholesky, solve). Stages replicated from \
          src/elastic/analytic.rs, single runs (median of 3). dHWM = VmHWM increase over the RSS \
-         before the call (clear_refs reset).  "
+         before the first call (clear_refs reset; a lower bound in this process, where the allocator \
+         reuses memory of the smaller cases: the gmem child below is the clean number).  "
     );
+    if std::env::var_os("JAMREC_BENCH_FAER_SEQ").is_some() {
+        faer::set_global_parallelism(faer::Par::Seq);
+    }
     println!(
-        "faer global parallelism: {:?}  ",
+        "faer global parallelism: {:?} (set JAMREC_BENCH_FAER_SEQ=1 for Seq)  ",
         faer::get_global_parallelism()
     );
     println!();
@@ -872,6 +880,9 @@ fn group_gmod(cmd: &str) {
 /// Child mode: peak RSS of one `analytic_moduli` at 2D `n` (inputs from the
 /// cache when present).
 fn gmem(n: usize) {
+    if std::env::var_os("JAMREC_BENCH_FAER_SEQ").is_some() {
+        faer::set_global_parallelism(faer::Par::Seq);
+    }
     let (p, rep, _) = prepared::<2>(n, PHI_2D, SEED, &gmod_fire(n));
     let hwm_prep = status_kb("VmHWM:").unwrap_or(0);
     let mut ff = field(&p);

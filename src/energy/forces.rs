@@ -104,16 +104,17 @@ impl<const D: usize> ForceField<D> {
             let (i, j) = (i as usize, j as usize);
             let d = b.min_image(x[i] - x[j]);
             let sigma = 0.5 * (s[i] + s[j]);
-            let r2 = d.norm_squared();
-            if r2 < sigma * sigma {
-                let r = r2.sqrt();
-                let t = pot.pair(r, sigma);
-                u += t.energy;
-                // f_ij = -U'(r) r_ij / r, the force on i from j.
-                let fij = d * (-t.du / r);
-                forces[i] += fij;
-                forces[j] -= fij;
-            }
+            // Branch free: pairs apart get delta = 0 and add exact zeros. The
+            // overlap test mispredicts for a third of the pairs and was the
+            // largest cost at large N (benches/kernels.rs).
+            let r = d.norm();
+            let delta = (1.0 - r / sigma).max(0.0);
+            let p1 = pot.pow_am1(delta);
+            u += delta * p1 / pot.alpha();
+            // f_ij = -U'(r) r_ij / r = (delta^(alpha-1) / sigma) r_ij / r.
+            let fij = d * (p1 / (sigma * r));
+            forces[i] += fij;
+            forces[j] -= fij;
         }
         u
     }

@@ -57,9 +57,10 @@ impl PowerLaw {
         self.alpha
     }
 
-    /// `delta^(alpha-1)` for `delta > 0`.
+    /// `delta^(alpha-1)` for `delta >= 0` (0 at `delta = 0`: alpha > 1).
     #[inline]
-    fn pow_am1(&self, delta: f64) -> f64 {
+    #[must_use]
+    pub fn pow_am1(&self, delta: f64) -> f64 {
         match self.kind {
             Exponent::Two => delta,
             Exponent::FiveHalves => delta * delta.sqrt(),

@@ -98,10 +98,9 @@ fn bad_json_and_missing_keys_and_wrong_types_are_json_errors() {
         let e = parse(text, path()).expect_err("bad");
         assert!(matches!(e, PackingFileError::Json { .. }), "{e:?}");
         let msg = e.to_string();
-        assert!(
-            msg.starts_with("packing file p.json is not a valid packing: ") && !msg.contains('\n'),
-            "{msg}"
-        );
+        // The cause is the error's source (the CLI prints the chain once).
+        assert_eq!(msg, "packing file p.json is not a valid packing");
+        assert!(std::error::Error::source(&e).is_some_and(|c| !c.to_string().contains('\n')));
     }
 }
 

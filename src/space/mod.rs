@@ -9,7 +9,7 @@ mod sim_box;
 
 pub use neighbors::{NeighborList, NeighborParams};
 pub use packing::{Packing, bidisperse_diameters};
-pub use sim_box::{SimBox, sphere_volume};
+pub use sim_box::{SimBox, round_fast, sphere_volume};
 
 /// A particle position or displacement in `D` dimensions.
 pub type Vector<const D: usize> = nalgebra::SVector<f64, D>;

@@ -94,7 +94,9 @@ impl<const D: usize> NeighborList<D> {
         positions
             .iter()
             .zip(&self.built_positions)
-            .all(|(x, x0)| sim_box.min_image(x - x0).norm_squared() < limit_sq)
+            // Positions are unwrapped and the box is the build's: the plain
+            // difference is the displacement.
+            .all(|(x, x0)| (x - x0).norm_squared() < limit_sq)
     }
 
     fn build(&mut self, positions: &[Vector<D>], sim_box: &SimBox<D>) {

@@ -13,6 +13,18 @@ pub fn sphere_volume<const D: usize>(diameter: f64) -> f64 {
     }
 }
 
+/// Round to nearest (ties to even) by the 1.5 * 2^52 trick, exact for
+/// `|x| < 2^51`. `f64::round` is a library call on baseline x86-64 (no
+/// SSE4.1), and the minimum image needs three per pair: measured 2.5x on the
+/// force kernel (benches/kernels.rs). Ties pick either of two equally near
+/// images, which is as good.
+#[inline(always)]
+#[must_use]
+pub fn round_fast(x: f64) -> f64 {
+    const SHIFT: f64 = 6_755_399_441_055_744.0;
+    (x + SHIFT) - SHIFT
+}
+
 /// A periodic box of side `box_len` under Lees-Edwards shear strain `strain`
 /// in the x-y plane: the image one box up in y is shifted by `strain * box_len`
 /// in x.
@@ -46,7 +58,7 @@ impl<const D: usize> SimBox<D> {
     /// makes it exact for any strain (for separations below `L / 2`).
     #[must_use]
     pub fn reduced_strain(&self) -> f64 {
-        self.strain - self.strain.round()
+        self.strain - round_fast(self.strain)
     }
 
     /// Minimum-image separation `x_i - x_j` under Lees-Edwards boundaries
@@ -56,12 +68,12 @@ impl<const D: usize> SimBox<D> {
     #[must_use]
     pub fn min_image(&self, mut d: Vector<D>) -> Vector<D> {
         let l = self.box_len;
-        let n = (d[1] / l).round();
+        let n = round_fast(d[1] / l);
         d[1] -= n * l;
         d[0] -= n * self.reduced_strain() * l;
-        d[0] -= l * (d[0] / l).round();
+        d[0] -= l * round_fast(d[0] / l);
         if D == 3 {
-            d[2] -= l * (d[2] / l).round();
+            d[2] -= l * round_fast(d[2] / l);
         }
         d
     }
