@@ -8,10 +8,19 @@
 //! of [`FAST`] (2D, N = 16, three targets 1e-6, 10^-5.5, 1e-5, no
 //! bracketing): about 0.15 s each in release mode.
 //!
+//! A run's own recording is `<out>/<run-id>.mcap` (MCAP, protobuf messages),
+//! written as `<run-id>.mcap.partial` and renamed when the run ends. Tests
+//! that look at the messages pass `--jsonl FILE` and read that JSON Lines
+//! copy; `jamrec inspect --json` ties the two together (same topics, same
+//! counts). `jamrec view` turns a recording into a Rerun `.rrd` file, and
+//! `jamrec run --resume-from RUN.mcap [--from-state K]` continues or forks a
+//! recorded run.
+//!
 //! Hand-made inputs live in `tests/data/cli/`: `packing_d2_n16.json` (the
 //! lowest-pressure state of `jamrec run` with [`FAST`], P = 1.0000000764e-6),
 //! three broken packing files and three config files.
 
+use std::collections::BTreeMap;
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -164,7 +173,80 @@ fn copy_data(name: &str, dir: &Path) {
 
 /// The recording of a run in `dir/out/`.
 fn recording(dir: &Path, out: &str, run_id: &str) -> PathBuf {
-    dir.join(out).join(format!("{run_id}.jsonl"))
+    dir.join(out).join(format!("{run_id}.mcap"))
+}
+
+/// The 8-byte magic that opens and closes every MCAP file.
+const MCAP_MAGIC: &[u8] = b"\x89MCAP0\r\n";
+
+/// The 4-byte magic that opens a Rerun `.rrd` file (checked on a file that
+/// `jamrec view` wrote: `52 52 46 32`).
+const RRD_MAGIC: &[u8] = b"RRF2";
+
+/// Asserts that `path` is a finished MCAP file (opening and closing magic:
+/// the writer got as far as the footer) and that its `.partial` is gone.
+fn assert_finished_mcap(path: &Path) {
+    let bytes = fs::read(path).unwrap_or_else(|e| panic!("read {}: {e}", path.display()));
+    assert!(
+        bytes.len() > 2 * MCAP_MAGIC.len(),
+        "{} has {} bytes",
+        path.display(),
+        bytes.len()
+    );
+    assert!(
+        bytes.starts_with(MCAP_MAGIC),
+        "{} opens with the MCAP magic",
+        path.display()
+    );
+    assert!(
+        bytes.ends_with(MCAP_MAGIC),
+        "{} ends with the MCAP magic",
+        path.display()
+    );
+    let mut partial = path.as_os_str().to_owned();
+    partial.push(".partial");
+    assert!(
+        !Path::new(&partial).exists(),
+        "{} is left behind",
+        Path::new(&partial).display()
+    );
+}
+
+/// `jamrec inspect FILE --json`, run in `dir`, parsed.
+fn inspect(dir: &Path, file: &str) -> Value {
+    let r = jamrec(dir, &["inspect", file, "--json"]);
+    assert_success(&r);
+    assert!(r.stderr.is_empty(), "{}", r.describe());
+    serde_json::from_str(&r.stdout)
+        .unwrap_or_else(|e| panic!("inspect --json prints one JSON document: {e}\n{}", r.stdout))
+}
+
+/// Messages per topic.
+fn topic_counts(records: &[Value]) -> BTreeMap<String, u64> {
+    let mut counts = BTreeMap::new();
+    for r in records {
+        *counts.entry(topic(r).to_owned()).or_default() += 1;
+    }
+    counts
+}
+
+/// The `topics` object of an `inspect --json` report.
+fn inspected_counts(report: &Value) -> BTreeMap<String, u64> {
+    report["topics"]
+        .as_object()
+        .unwrap_or_else(|| panic!("topics is an object in {report}"))
+        .iter()
+        .map(|(k, v)| (k.clone(), v.as_u64().expect("a count")))
+        .collect()
+}
+
+/// Asserts that the recording `file` (relative to `dir`) is complete and
+/// holds exactly as many messages per topic as the JSON Lines `records`.
+fn assert_recording_matches(dir: &Path, file: &str, records: &[Value]) {
+    let report = inspect(dir, file);
+    assert_eq!(report["complete"], true, "{report}");
+    assert_eq!(inspected_counts(&report), topic_counts(records), "{report}");
+    assert_eq!(report["messages"].as_u64(), Some(records.len() as u64));
 }
 
 /// Every line of a JSON Lines file, parsed; each must be an object with
@@ -267,7 +349,15 @@ fn help_lists_the_subcommands_and_flags() {
     let dir = temp();
     let top = jamrec(dir.path(), &["--help"]);
     assert_success(&top);
-    for word in ["Usage: jamrec", "run", "moduli", "--help", "--version"] {
+    for word in [
+        "Usage: jamrec",
+        "run",
+        "moduli",
+        "view",
+        "inspect",
+        "--help",
+        "--version",
+    ] {
         assert!(top.stdout.contains(word), "{word}\n{}", top.describe());
     }
 
@@ -296,6 +386,11 @@ fn help_lists_the_subcommands_and_flags() {
         "--max-fire-iterations",
         "--size-ratio",
         "--quiet",
+        "--rerun-save",
+        "--rerun-spawn",
+        "--rerun-connect",
+        "--resume-from",
+        "--from-state",
     ] {
         assert!(run.stdout.contains(flag), "{flag}\n{}", run.describe());
     }
@@ -314,6 +409,25 @@ fn help_lists_the_subcommands_and_flags() {
             "{flag}\n{}",
             moduli.describe()
         );
+    }
+
+    let view = jamrec(dir.path(), &["view", "--help"]);
+    assert_success(&view);
+    for flag in [
+        "Usage: jamrec view",
+        "<RECORDING>",
+        "--save",
+        "--spawn",
+        "--connect",
+        "--force",
+    ] {
+        assert!(view.stdout.contains(flag), "{flag}\n{}", view.describe());
+    }
+
+    let insp = jamrec(dir.path(), &["inspect", "--help"]);
+    assert_success(&insp);
+    for flag in ["Usage: jamrec inspect", "<RECORDING>", "--json"] {
+        assert!(insp.stdout.contains(flag), "{flag}\n{}", insp.describe());
     }
     assert!(tree(dir.path()).is_empty(), "--help writes no files");
 }
@@ -338,22 +452,24 @@ fn version_prints_the_crate_version() {
 #[test]
 fn small_run_prints_the_table_and_writes_a_complete_recording() {
     let dir = temp();
-    let r = run_fast(dir.path(), &[]);
+    let r = run_fast(dir.path(), &["--jsonl", "copy.jsonl"]);
     assert_success(&r);
     assert!(r.stderr.is_empty(), "stderr is empty\n{}", r.describe());
 
-    // Files: exactly runs/<run-id>.jsonl, no .partial.
+    // Files: exactly runs/<run-id>.mcap and the copy, no .partial.
     assert_eq!(
         tree(dir.path()),
         [
+            PathBuf::from("copy.jsonl"),
             PathBuf::from("runs"),
-            PathBuf::from(format!("runs/{RUN_ID}.jsonl"))
+            PathBuf::from(format!("runs/{RUN_ID}.mcap"))
         ]
     );
     assert_no_partial(dir.path());
+    assert_finished_mcap(&recording(dir.path(), "runs", RUN_ID));
 
-    // The recording.
-    let records = read_records(&recording(dir.path(), "runs", RUN_ID));
+    // The messages, from the JSON Lines copy.
+    let records = read_records(&dir.path().join("copy.jsonl"));
     assert_eq!(topic(&records[0]), "/run/header");
     assert_eq!(topic(records.last().expect("non-empty")), "/run/end");
     assert_eq!(messages(&records, "/run/header").len(), 1);
@@ -466,21 +582,33 @@ fn small_run_prints_the_table_and_writes_a_complete_recording() {
     );
     assert_eq!(
         lines.last().copied(),
-        Some(format!("recording: runs/{RUN_ID}.jsonl").as_str())
+        Some(format!("recording: runs/{RUN_ID}.mcap").as_str())
     );
 }
 
 #[test]
 fn quiet_run_prints_nothing() {
     let dir = temp();
-    let r = run_fast(dir.path(), &["--quiet", "--seed", "3"]);
+    let r = run_fast(
+        dir.path(),
+        &["--quiet", "--seed", "3", "--jsonl", "copy.jsonl"],
+    );
     assert_success(&r);
     assert!(
         r.stdout.is_empty() && r.stderr.is_empty(),
         "{}",
         r.describe()
     );
-    let records = read_records(&recording(dir.path(), "runs", "d2-n16-a2000-s3"));
+    assert_eq!(
+        tree(dir.path()),
+        [
+            PathBuf::from("copy.jsonl"),
+            PathBuf::from("runs"),
+            PathBuf::from("runs/d2-n16-a2000-s3.mcap")
+        ]
+    );
+    assert_finished_mcap(&recording(dir.path(), "runs", "d2-n16-a2000-s3"));
+    let records = read_records(&dir.path().join("copy.jsonl"));
     assert_eq!(messages(&records, "/packing/state").len(), TARGETS.len());
     assert_eq!(records[0]["message"]["seed"], 3);
 }
@@ -491,16 +619,52 @@ fn quiet_run_prints_nothing() {
 
 #[test]
 fn no_timings_runs_are_byte_identical() {
-    // The same command line in two directories: two different output
-    // directories, byte-identical recordings.
+    // The same command line (it is recorded) in two directories: two
+    // different output directories, byte-identical recordings and copies.
     let (a, b) = (temp(), temp());
-    let args = ["--quiet", "--no-timings", "--out", "runs"];
+    let args = [
+        "--quiet",
+        "--no-timings",
+        "--out",
+        "runs",
+        "--jsonl",
+        "copy.jsonl",
+    ];
     assert_success(&run_fast(a.path(), &args));
     assert_success(&run_fast(b.path(), &args));
+    for d in [&a, &b] {
+        assert_finished_mcap(&recording(d.path(), "runs", RUN_ID));
+        assert_no_partial(d.path());
+    }
+    // The MCAP data sections are byte-identical; the summary repeats schema
+    // and channel records in the mcap crate's HashMap order, which varies
+    // between processes, so the files are compared by length, data bytes and
+    // decoded messages.
     let fa = fs::read(recording(a.path(), "runs", RUN_ID)).expect("read a");
     let fb = fs::read(recording(b.path(), "runs", RUN_ID)).expect("read b");
-    assert!(fa == fb, "the recordings differ");
-    assert_zero_timings(&read_records(&recording(a.path(), "runs", RUN_ID)));
+    assert_eq!(fa.len(), fb.len(), "the .mcap recordings differ in size");
+    let summary = mcap::Summary::read(&fa).expect("summary").expect("indexed");
+    let data_end = summary
+        .chunk_indexes
+        .iter()
+        .map(|c| c.chunk_start_offset + c.chunk_length)
+        .max()
+        .expect("chunks") as usize;
+    assert!(
+        fa[..data_end] == fb[..data_end],
+        "the .mcap data sections differ"
+    );
+    let ra =
+        jamrec::record::read_recording(&recording(a.path(), "runs", RUN_ID)).expect("decode a");
+    let rb =
+        jamrec::record::read_recording(&recording(b.path(), "runs", RUN_ID)).expect("decode b");
+    assert_eq!(ra.messages, rb.messages);
+    let ja = fs::read(a.path().join("copy.jsonl")).expect("read a");
+    let jb = fs::read(b.path().join("copy.jsonl")).expect("read b");
+    assert!(ja == jb, "the JSON Lines copies differ");
+    let records = read_records(&a.path().join("copy.jsonl"));
+    assert_zero_timings(&records);
+    assert_recording_matches(a.path(), &format!("runs/{RUN_ID}.mcap"), &records);
 }
 
 #[test]
@@ -508,21 +672,46 @@ fn no_timings_runs_into_different_out_dirs_differ_only_in_the_command_line() {
     let dir = temp();
     assert_success(&run_fast(
         dir.path(),
-        &["--quiet", "--no-timings", "--out", "a"],
+        &[
+            "--quiet",
+            "--no-timings",
+            "--jsonl",
+            "a.jsonl",
+            "--out",
+            "a",
+        ],
     ));
     assert_success(&run_fast(
         dir.path(),
-        &["--quiet", "--no-timings", "--out", "b"],
+        &[
+            "--quiet",
+            "--no-timings",
+            "--jsonl",
+            "b.jsonl",
+            "--out",
+            "b",
+        ],
     ));
-    let mut ra = read_records(&recording(dir.path(), "a", RUN_ID));
-    let mut rb = read_records(&recording(dir.path(), "b", RUN_ID));
+    assert_finished_mcap(&recording(dir.path(), "a", RUN_ID));
+    assert_finished_mcap(&recording(dir.path(), "b", RUN_ID));
+    let mut ra = read_records(&dir.path().join("a.jsonl"));
+    let mut rb = read_records(&dir.path().join("b.jsonl"));
     assert_zero_timings(&ra);
     assert_zero_timings(&rb);
     let cl = |r: &[Value]| r[0]["message"]["command_line"].as_str().map(str::to_owned);
     assert!(
-        cl(&ra).is_some_and(|c| c.ends_with("--out a")),
+        cl(&ra).is_some_and(|c| c.ends_with("--jsonl a.jsonl --out a")),
         "{:?}",
         cl(&ra)
+    );
+    // The .mcap carries the same command line in its metadata record.
+    let report = inspect(dir.path(), &format!("a/{RUN_ID}.mcap"));
+    assert_eq!(
+        report["metadata"]["command_line"]
+            .as_str()
+            .map(str::to_owned),
+        cl(&ra),
+        "{report}"
     );
     strip(&mut ra, false);
     strip(&mut rb, false);
@@ -533,10 +722,18 @@ fn no_timings_runs_into_different_out_dirs_differ_only_in_the_command_line() {
 #[test]
 fn timed_runs_differ_only_in_wall_clock_fields_and_command_line() {
     let dir = temp();
-    assert_success(&run_fast(dir.path(), &["--quiet", "--out", "a"]));
-    assert_success(&run_fast(dir.path(), &["--quiet", "--out", "b"]));
-    let mut ra = read_records(&recording(dir.path(), "a", RUN_ID));
-    let mut rb = read_records(&recording(dir.path(), "b", RUN_ID));
+    assert_success(&run_fast(
+        dir.path(),
+        &["--quiet", "--out", "a", "--jsonl", "a.jsonl"],
+    ));
+    assert_success(&run_fast(
+        dir.path(),
+        &["--quiet", "--out", "b", "--jsonl", "b.jsonl"],
+    ));
+    assert_finished_mcap(&recording(dir.path(), "a", RUN_ID));
+    assert_finished_mcap(&recording(dir.path(), "b", RUN_ID));
+    let mut ra = read_records(&dir.path().join("a.jsonl"));
+    let mut rb = read_records(&dir.path().join("b.jsonl"));
     for r in [&ra, &rb] {
         assert!(
             num(&r[0]["message"], "wall_start_unix_ms") > 1.5e12,
@@ -646,7 +843,11 @@ fn a_config_value_of_the_wrong_type_or_an_invalid_value_exits_2() {
     assert_input_error(&r, &["type.toml", "invalid type"]);
     let r = jamrec(dir.path(), &["run", "--config", "odd.toml"]);
     assert_input_error(&r, &["n must be", "17"]);
-    assert!(!dir.path().join("runs").exists());
+    assert_eq!(
+        tree(dir.path()),
+        [PathBuf::from("odd.toml"), PathBuf::from("type.toml")],
+        "no recording, no .partial, no runs/"
+    );
 }
 
 #[test]
@@ -654,7 +855,7 @@ fn jsonl_naming_the_own_recording_exits_2() {
     let dir = temp();
     let abs = recording(dir.path(), "runs", RUN_ID);
     let abs = abs.to_str().expect("UTF-8 path");
-    let rel = format!("runs/{RUN_ID}.jsonl");
+    let rel = format!("runs/{RUN_ID}.mcap");
     for jsonl in [rel.as_str(), abs] {
         let r = run_fast(dir.path(), &["--quiet", "--jsonl", jsonl]);
         assert_input_error(&r, &["--jsonl", "own recording"]);
@@ -668,7 +869,7 @@ fn jsonl_naming_the_own_recording_exits_2() {
             "--out",
             "o",
             "--jsonl",
-            &format!("o/{RUN_ID}.jsonl"),
+            &format!("o/{RUN_ID}.mcap"),
         ],
     );
     assert_input_error(&r, &["own recording"]);
@@ -680,12 +881,13 @@ fn jsonl_naming_the_own_recording_exits_2() {
 #[test]
 fn jsonl_naming_the_own_recording_through_dotdot_exits_2_and_leaves_nothing() {
     let dir = temp();
-    let alias = format!("runs/../runs/{RUN_ID}.jsonl");
+    let alias = format!("runs/../runs/{RUN_ID}.mcap");
     let r = run_fast(dir.path(), &["--quiet", "--jsonl", &alias]);
     assert_input_error(&r, &["own recording"]);
-    assert_no_partial(dir.path());
+    assert!(tree(dir.path()).is_empty(), "{:?}", tree(dir.path()));
     let again = run_fast(dir.path(), &["--quiet"]);
     assert_success(&again);
+    assert_finished_mcap(&recording(dir.path(), "runs", RUN_ID));
 }
 
 /// A `--jsonl` that cannot be created is bad input, and the run's own
@@ -698,9 +900,10 @@ fn uncreatable_jsonl_exits_2_and_leaves_no_partial_recording() {
         &["--quiet", "--jsonl", "no-such-dir/copy.jsonl"],
     );
     assert_input_error(&r, &["no-such-dir/copy.jsonl"]);
-    assert_no_partial(dir.path());
+    assert!(tree(dir.path()).is_empty(), "{:?}", tree(dir.path()));
     let again = run_fast(dir.path(), &["--quiet"]);
     assert_success(&again);
+    assert_finished_mcap(&recording(dir.path(), "runs", RUN_ID));
 }
 
 #[test]
@@ -720,20 +923,28 @@ fn existing_outputs_need_force_and_force_overwrites_them() {
     fs::write(&out, "stale\n").expect("write");
 
     let r = run_fast(dir.path(), &["--quiet"]);
-    assert_input_error(&r, &[&format!("runs/{RUN_ID}.jsonl"), "exists", "--force"]);
+    assert_input_error(&r, &[&format!("runs/{RUN_ID}.mcap"), "exists", "--force"]);
     assert_eq!(
         fs::read_to_string(&out).expect("read"),
         "stale\n",
         "untouched"
     );
-    assert_no_partial(dir.path());
+    assert_eq!(
+        tree(dir.path()),
+        [
+            PathBuf::from("runs"),
+            PathBuf::from(format!("runs/{RUN_ID}.mcap"))
+        ]
+    );
 
-    let r = run_fast(dir.path(), &["--quiet", "--force"]);
+    let r = run_fast(dir.path(), &["--quiet", "--force", "--jsonl", "copy.jsonl"]);
     assert_success(&r);
-    let records = read_records(&out);
+    assert_finished_mcap(&out);
+    let records = read_records(&dir.path().join("copy.jsonl"));
     assert_eq!(topic(&records[0]), "/run/header");
     assert_eq!(topic(records.last().expect("non-empty")), "/run/end");
     assert_eq!(messages(&records, "/packing/state").len(), TARGETS.len());
+    assert_recording_matches(dir.path(), &format!("runs/{RUN_ID}.mcap"), &records);
     assert_no_partial(dir.path());
 
     // The same for the --jsonl copy; the check comes before anything is written.
@@ -749,8 +960,34 @@ fn existing_outputs_need_force_and_force_overwrites_them() {
         &["--quiet", "--jsonl", "copy.jsonl", "--force"],
     );
     assert_success(&r);
-    assert_eq!(read_records(&copy).len(), read_records(&out).len());
+    assert_eq!(read_records(&copy).len(), records.len());
+    assert_finished_mcap(&recording(other.path(), "runs", RUN_ID));
     assert_no_partial(other.path());
+}
+
+/// A `.mcap.partial` left by a crashed run is a crash record: a new run
+/// refuses to replace it without `--force`, and with `--force` it is gone
+/// once the new recording is finished.
+#[test]
+fn a_left_over_partial_recording_needs_force() {
+    let dir = temp();
+    fs::create_dir(dir.path().join("runs")).expect("mkdir");
+    let partial = dir.path().join(format!("runs/{RUN_ID}.mcap.partial"));
+    fs::write(&partial, "crash record\n").expect("write");
+    let before = tree(dir.path());
+
+    let r = run_fast(dir.path(), &["--quiet"]);
+    assert_input_error(&r, &[&format!("runs/{RUN_ID}.mcap.partial"), "exists"]);
+    assert_eq!(
+        fs::read_to_string(&partial).expect("read"),
+        "crash record\n"
+    );
+    assert_eq!(tree(dir.path()), before);
+
+    let r = run_fast(dir.path(), &["--quiet", "--force"]);
+    assert_success(&r);
+    assert_finished_mcap(&recording(dir.path(), "runs", RUN_ID));
+    assert_no_partial(dir.path());
 }
 
 #[test]
@@ -848,13 +1085,21 @@ fn moduli_rejects_a_bad_dgamma_with_exit_2() {
 fn config_file_gives_the_same_run_as_the_flags() {
     let (by_config, by_flags) = (temp(), temp());
     copy_data("small.toml", by_config.path());
-    let r = jamrec(by_config.path(), &["run", "--config", "small.toml"]);
+    let r = jamrec(
+        by_config.path(),
+        &["run", "--config", "small.toml", "--jsonl", "copy.jsonl"],
+    );
     assert_success(&r);
     assert!(r.stdout.is_empty(), "quiet = true\n{}", r.describe());
-    assert_success(&run_fast(by_flags.path(), &["--quiet", "--no-timings"]));
+    assert_success(&run_fast(
+        by_flags.path(),
+        &["--quiet", "--no-timings", "--jsonl", "copy.jsonl"],
+    ));
+    assert_finished_mcap(&recording(by_config.path(), "runs", RUN_ID));
+    assert_finished_mcap(&recording(by_flags.path(), "runs", RUN_ID));
 
-    let mut a = read_records(&recording(by_config.path(), "runs", RUN_ID));
-    let mut b = read_records(&recording(by_flags.path(), "runs", RUN_ID));
+    let mut a = read_records(&by_config.path().join("copy.jsonl"));
+    let mut b = read_records(&by_flags.path().join("copy.jsonl"));
     assert_zero_timings(&a);
     strip(&mut a, false);
     strip(&mut b, false);
@@ -877,6 +1122,8 @@ fn flags_override_the_config_file() {
             "2",
             "--out",
             "elsewhere",
+            "--jsonl",
+            "copy.jsonl",
         ],
     );
     assert_success(&r);
@@ -884,12 +1131,14 @@ fn flags_override_the_config_file() {
     assert_eq!(
         tree(dir.path()),
         [
+            PathBuf::from("copy.jsonl"),
             PathBuf::from("elsewhere"),
-            PathBuf::from(format!("elsewhere/{id}.jsonl")),
+            PathBuf::from(format!("elsewhere/{id}.mcap")),
             PathBuf::from("small.toml"),
         ]
     );
-    let records = read_records(&recording(dir.path(), "elsewhere", id));
+    assert_finished_mcap(&recording(dir.path(), "elsewhere", id));
+    let records = read_records(&dir.path().join("copy.jsonl"));
     let h = &records[0]["message"];
     assert_eq!(h["run_id"], id);
     assert_eq!((h["n"].as_u64(), h["seed"].as_u64()), (Some(18), Some(2)));
@@ -912,10 +1161,19 @@ fn config_keys_out_and_jsonl_set_the_outputs() {
     )
     .expect("write");
     assert_success(&jamrec(dir.path(), &["run", "--config", "outs.toml"]));
-    let own = fs::read(recording(dir.path(), "cfg-out", RUN_ID)).expect("own recording");
-    let copy = fs::read(dir.path().join("cfg-copy.jsonl")).expect("copy");
-    assert!(own == copy);
-    assert!(!dir.path().join("runs").exists());
+    assert_eq!(
+        tree(dir.path()),
+        [
+            PathBuf::from("cfg-copy.jsonl"),
+            PathBuf::from("cfg-out"),
+            PathBuf::from(format!("cfg-out/{RUN_ID}.mcap")),
+            PathBuf::from("outs.toml"),
+        ]
+    );
+    assert_finished_mcap(&recording(dir.path(), "cfg-out", RUN_ID));
+    let copy = read_records(&dir.path().join("cfg-copy.jsonl"));
+    assert_eq!(messages(&copy, "/packing/state").len(), TARGETS.len());
+    assert_recording_matches(dir.path(), &format!("cfg-out/{RUN_ID}.mcap"), &copy);
 }
 
 // ---------------------------------------------------------------------------
@@ -1069,8 +1327,11 @@ fn moduli_human_report_of_a_hand_made_packing() {
 #[test]
 fn moduli_of_a_recorded_state_match_the_recorded_moduli() {
     let dir = temp();
-    assert_success(&run_fast(dir.path(), &["--quiet", "--no-timings"]));
-    let records = read_records(&recording(dir.path(), "runs", RUN_ID));
+    assert_success(&run_fast(
+        dir.path(),
+        &["--quiet", "--no-timings", "--jsonl", "copy.jsonl"],
+    ));
+    let records = read_records(&dir.path().join("copy.jsonl"));
     let header = &records[0]["message"];
     let states = messages(&records, "/packing/state");
     let (k, state) = states
@@ -1157,7 +1418,7 @@ fn moduli_does_not_panic_when_stdout_is_closed() {
 // ---------------------------------------------------------------------------
 
 #[test]
-fn jsonl_flag_writes_an_identical_copy() {
+fn jsonl_flag_writes_a_copy_of_the_recorded_messages() {
     let dir = temp();
     let r = run_fast(dir.path(), &["--jsonl", "copy.jsonl", "--out", "rec"]);
     assert_success(&r);
@@ -1166,17 +1427,732 @@ fn jsonl_flag_writes_an_identical_copy() {
         [
             PathBuf::from("copy.jsonl"),
             PathBuf::from("rec"),
-            PathBuf::from(format!("rec/{RUN_ID}.jsonl")),
+            PathBuf::from(format!("rec/{RUN_ID}.mcap")),
         ]
     );
-    let own = fs::read(recording(dir.path(), "rec", RUN_ID)).expect("own");
-    let copy = fs::read(dir.path().join("copy.jsonl")).expect("copy");
-    assert!(!own.is_empty());
-    assert!(own == copy, "the copy differs from the recording");
+    assert_finished_mcap(&recording(dir.path(), "rec", RUN_ID));
     let records = read_records(&dir.path().join("copy.jsonl"));
     assert_eq!(messages(&records, "/packing/state").len(), TARGETS.len());
+    assert_recording_matches(dir.path(), &format!("rec/{RUN_ID}.mcap"), &records);
     assert_eq!(
         r.stdout.lines().last(),
-        Some(format!("recording: rec/{RUN_ID}.jsonl").as_str())
+        Some(format!("recording: rec/{RUN_ID}.mcap").as_str())
     );
+}
+
+// ---------------------------------------------------------------------------
+// 8. jamrec inspect
+// ---------------------------------------------------------------------------
+
+#[test]
+fn inspect_json_of_a_finished_run_matches_its_jsonl_copy() {
+    let dir = temp();
+    assert_success(&run_fast(dir.path(), &["--quiet", "--jsonl", "copy.jsonl"]));
+    let records = read_records(&dir.path().join("copy.jsonl"));
+    let file = format!("runs/{RUN_ID}.mcap");
+    let before = tree(dir.path());
+
+    let v = inspect(dir.path(), &file);
+    let mut keys: Vec<_> = v
+        .as_object()
+        .expect("an object")
+        .keys()
+        .map(String::as_str)
+        .collect();
+    keys.sort_unstable();
+    assert_eq!(
+        keys,
+        [
+            "complete",
+            "damage",
+            "format",
+            "has_run_end",
+            "indexed",
+            "last_state",
+            "messages",
+            "metadata",
+            "path",
+            "run_id",
+            "topics"
+        ],
+        "{v}"
+    );
+    assert_eq!(v["path"], file.as_str());
+    assert_eq!(v["run_id"], RUN_ID);
+    assert_eq!(v["complete"], true, "{v}");
+    assert_eq!(v["indexed"], true, "{v}");
+    assert_eq!(v["has_run_end"], true, "{v}");
+    assert!(v["damage"].is_null(), "{v}");
+    assert_eq!(v["messages"].as_u64(), Some(records.len() as u64));
+    let counts = inspected_counts(&v);
+    assert_eq!(
+        counts,
+        topic_counts(&records),
+        "topic counts of the JSONL copy"
+    );
+    assert_eq!(counts["/run/header"], 1);
+    assert_eq!(counts["/run/end"], 1);
+    assert_eq!(counts["/packing/state"], TARGETS.len() as u64);
+
+    let header = &records[0]["message"];
+    let format = &header["format"];
+    let version = format!(
+        "{}.{}",
+        format["major"].as_u64().expect("format.major"),
+        format["minor"].as_u64().unwrap_or(0)
+    );
+    assert_eq!(v["format"], version.as_str(), "{v}");
+
+    let last = *messages(&records, "/packing/state")
+        .last()
+        .expect("a state");
+    assert_eq!(v["last_state"]["state_index"], last["state_index"], "{v}");
+    assert_eq!(
+        num(&v["last_state"], "pressure"),
+        num(last, "pressure"),
+        "{v}"
+    );
+
+    let meta = &v["metadata"];
+    assert_eq!(meta["run_id"], RUN_ID, "{meta}");
+    assert_eq!(meta["crate_version"], env!("CARGO_PKG_VERSION"), "{meta}");
+    assert_eq!(meta["format_version"], version.as_str(), "{meta}");
+    assert_eq!(meta["dim"], "2", "{meta}");
+    assert_eq!(meta["n"], "16", "{meta}");
+    assert_eq!(meta["seed"], "1", "{meta}");
+    assert_eq!(meta["command_line"], header["command_line"], "{meta}");
+
+    // The text report says the same.
+    let r = jamrec(dir.path(), &["inspect", &file]);
+    assert_success(&r);
+    assert!(r.stderr.is_empty(), "{}", r.describe());
+    let lines: Vec<&str> = r.stdout.lines().collect();
+    assert_eq!(
+        lines[0],
+        format!("{file}: {} messages, complete", records.len()),
+        "{}",
+        r.stdout
+    );
+    assert_eq!(
+        lines[1],
+        format!("run {RUN_ID} (2D, N = 16, alpha = 2, seed 1)")
+    );
+    for (t, c) in &counts {
+        assert!(
+            lines
+                .iter()
+                .any(|l| l.split_whitespace().collect::<Vec<_>>() == [t.as_str(), &c.to_string()]),
+            "a line `{t} {c}`\n{}",
+            r.stdout
+        );
+    }
+    assert!(
+        lines.iter().any(|l| l.starts_with(&format!(
+            "last accepted state {} at P = ",
+            last["state_index"]
+        ))),
+        "{}",
+        r.stdout
+    );
+    assert!(!r.stdout.contains("damage"), "{}", r.stdout);
+    assert_eq!(tree(dir.path()), before, "inspect writes no files");
+}
+
+/// Files that are not recordings: `inspect` and `view` exit 2 with one line
+/// naming the file, and write nothing.
+#[test]
+fn inspect_and_view_reject_files_that_are_not_recordings() {
+    let dir = temp();
+    fs::write(dir.path().join("empty.mcap"), "").expect("write");
+    fs::write(dir.path().join("text.mcap"), "not a recording\n").expect("write");
+    copy_data("small.toml", dir.path());
+    let cases: &[(&str, &[&str])] = &[
+        ("missing.mcap", &["missing.mcap", "No such file"]),
+        ("empty.mcap", &["empty.mcap", "empty"]),
+        ("text.mcap", &["text.mcap", "not an mcap recording"]),
+        ("small.toml", &["small.toml", "not an mcap recording"]),
+    ];
+    let before = tree(dir.path());
+    for (file, needles) in cases {
+        for args in [
+            &["inspect", file][..],
+            &["inspect", file, "--json"][..],
+            &["view", file][..],
+            &["view", file, "--save", "out.rrd"][..],
+        ] {
+            let r = jamrec(dir.path(), args);
+            assert_input_error(&r, needles);
+            assert_eq!(tree(dir.path()), before, "{args:?} wrote files");
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------
+// 9. jamrec view and --rerun-save
+// ---------------------------------------------------------------------------
+
+/// Asserts that `path` is a non-empty Rerun file.
+fn assert_rrd(path: &Path) {
+    let bytes = fs::read(path).unwrap_or_else(|e| panic!("read {}: {e}", path.display()));
+    assert!(bytes.len() > RRD_MAGIC.len(), "{} is empty", path.display());
+    assert!(
+        bytes.starts_with(RRD_MAGIC),
+        "{} starts with {:?}, not {RRD_MAGIC:?}",
+        path.display(),
+        &bytes[..bytes.len().min(8)]
+    );
+}
+
+#[test]
+fn view_saves_an_rrd_beside_the_recording_and_needs_force_to_overwrite_it() {
+    let dir = temp();
+    assert_success(&run_fast(dir.path(), &["--quiet", "--no-timings"]));
+    let file = format!("runs/{RUN_ID}.mcap");
+    let mcap = fs::read(dir.path().join(&file)).expect("read the recording");
+    let n = inspect(dir.path(), &file)["messages"]
+        .as_u64()
+        .expect("a message count");
+
+    // Default: RUN.rrd next to the recording.
+    let r = jamrec(dir.path(), &["view", &file]);
+    assert_success(&r);
+    assert!(r.stderr.is_empty(), "{}", r.describe());
+    let rrd_name = format!("runs/{RUN_ID}.rrd");
+    assert_eq!(
+        r.stdout,
+        format!("{n} messages of {RUN_ID} into {rrd_name}\n"),
+        "{}",
+        r.describe()
+    );
+    let rrd = dir.path().join(&rrd_name);
+    assert_rrd(&rrd);
+    assert_eq!(
+        tree(dir.path()),
+        [
+            PathBuf::from("runs"),
+            PathBuf::from(&file),
+            PathBuf::from(&rrd_name)
+        ]
+    );
+
+    // A second view refuses to overwrite it.
+    let first = fs::read(&rrd).expect("read");
+    let r = jamrec(dir.path(), &["view", &file]);
+    assert_input_error(&r, &[&rrd_name, "exists", "--force"]);
+    assert_eq!(fs::read(&rrd).expect("read"), first, "untouched");
+
+    // --force replaces it.
+    fs::write(&rrd, "stale\n").expect("write");
+    let r = jamrec(dir.path(), &["view", &file, "--force"]);
+    assert_success(&r);
+    assert_rrd(&rrd);
+
+    // --save elsewhere, with the same overwrite rule.
+    let r = jamrec(dir.path(), &["view", &file, "--save", "other.rrd"]);
+    assert_success(&r);
+    assert_eq!(
+        r.stdout,
+        format!("{n} messages of {RUN_ID} into other.rrd\n")
+    );
+    assert_rrd(&dir.path().join("other.rrd"));
+    let r = jamrec(dir.path(), &["view", &file, "--save", "other.rrd"]);
+    assert_input_error(&r, &["other.rrd", "exists", "--force"]);
+
+    // Never onto the recording itself, not even with --force.
+    for extra in [&[][..], &["--force"][..]] {
+        let mut args = vec!["view", file.as_str(), "--save", file.as_str()];
+        args.extend_from_slice(extra);
+        let r = jamrec(dir.path(), &args);
+        assert_input_error(&r, &["--save", "the recording itself"]);
+    }
+    assert_eq!(
+        fs::read(dir.path().join(&file)).expect("read"),
+        mcap,
+        "view never changes the recording"
+    );
+    assert_eq!(
+        tree(dir.path()),
+        [
+            PathBuf::from("other.rrd"),
+            PathBuf::from("runs"),
+            PathBuf::from(&file),
+            PathBuf::from(&rrd_name)
+        ]
+    );
+}
+
+#[test]
+fn rerun_save_writes_an_rrd_and_must_not_overlap_another_output() {
+    let dir = temp();
+    // The same file as --jsonl, however spelled.
+    for (jsonl, rrd) in [
+        ("same.out", "same.out"),
+        ("./same.out", "same.out"),
+        ("same.out", "runs/../same.out"),
+    ] {
+        let r = run_fast(
+            dir.path(),
+            &["--quiet", "--jsonl", jsonl, "--rerun-save", rrd],
+        );
+        assert_input_error(&r, &["--rerun-save", "overlaps"]);
+        assert!(tree(dir.path()).is_empty(), "{:?}", tree(dir.path()));
+    }
+    // The run's own recording.
+    let own = format!("runs/{RUN_ID}.mcap");
+    let r = run_fast(dir.path(), &["--quiet", "--rerun-save", &own]);
+    assert_input_error(&r, &["--rerun-save", "overlaps"]);
+    assert!(tree(dir.path()).is_empty(), "{:?}", tree(dir.path()));
+
+    // A run that also streams into an .rrd file.
+    let r = run_fast(
+        dir.path(),
+        &[
+            "--quiet",
+            "--jsonl",
+            "copy.jsonl",
+            "--rerun-save",
+            "live.rrd",
+        ],
+    );
+    assert_success(&r);
+    assert!(r.stderr.is_empty(), "{}", r.describe());
+    assert_rrd(&dir.path().join("live.rrd"));
+    assert_finished_mcap(&recording(dir.path(), "runs", RUN_ID));
+    assert_eq!(
+        tree(dir.path()),
+        [
+            PathBuf::from("copy.jsonl"),
+            PathBuf::from("live.rrd"),
+            PathBuf::from("runs"),
+            PathBuf::from(&own)
+        ]
+    );
+    // An existing .rrd needs --force.
+    let before = tree(dir.path());
+    let r = run_fast(
+        dir.path(),
+        &["--quiet", "--out", "again", "--rerun-save", "live.rrd"],
+    );
+    assert_input_error(&r, &["live.rrd", "exists", "--force"]);
+    assert_eq!(tree(dir.path()), before);
+}
+
+// ---------------------------------------------------------------------------
+// 10. --resume-from and --from-state
+// ---------------------------------------------------------------------------
+
+/// A finished [`FAST`] run in `dir` with `--no-timings`: `runs/<id>.mcap`
+/// and the copy `orig.jsonl`. Returns the messages and the table.
+fn finished_run(dir: &Path) -> (Vec<Value>, String) {
+    let r = run_fast(dir, &["--no-timings", "--jsonl", "orig.jsonl"]);
+    assert_success(&r);
+    assert_finished_mcap(&recording(dir, "runs", RUN_ID));
+    (read_records(&dir.join("orig.jsonl")), r.stdout)
+}
+
+/// Stdout of a run without its last line (`recording: ...`).
+/// Stdout of a run without its last line (`recording: ...`) and without the
+/// wall time that ends the summary line (the run's own, even with
+/// `--no-timings`, which concerns the files).
+fn table_of(stdout: &str) -> Vec<&str> {
+    let mut lines: Vec<&str> = stdout.lines().collect();
+    let last = lines.pop().expect("a table");
+    assert!(last.starts_with("recording: "), "{stdout}");
+    let summary = lines.last_mut().expect("a summary line");
+    let (counts, secs) = summary.rsplit_once(", ").expect("`, <secs> s`");
+    assert!(secs.ends_with(" s"), "{summary}");
+    *summary = counts;
+    lines
+}
+
+#[test]
+fn resume_from_with_a_physics_flag_exits_2_naming_the_flag() {
+    let dir = temp();
+    finished_run(dir.path());
+    copy_data("small.toml", dir.path());
+    let from = format!("runs/{RUN_ID}.mcap");
+    let cases: &[&[&str]] = &[
+        &["--dim", "2"],
+        &["--n", "16"],
+        &["--alpha", "2"],
+        &["--seed", "2"],
+        &["--p-min", "1e-6"],
+        &["--p-max", "1e-5"],
+        &["--per-decade", "2"],
+        &["--zeta", "1e-7"],
+        &["--numeric-g"],
+        &["--numeric-dgamma", "1e-6"],
+        &["--seed-pressure", "1e-7"],
+        &["--bracket-width", "1e-4"],
+        &["--no-brackets"],
+        &["--dphi-initial", "0.01"],
+        &["--max-fire-iterations", "1000"],
+        &["--size-ratio", "1.4"],
+        &["--config", "small.toml"],
+    ];
+    let before = tree(dir.path());
+    for flags in cases {
+        for from_state in [&[][..], &["--from-state", "1"][..]] {
+            let mut args = vec!["run", "--resume-from", from.as_str(), "--out", "fork"];
+            args.extend_from_slice(from_state);
+            args.extend_from_slice(flags);
+            let r = jamrec(dir.path(), &args);
+            assert_input_error(&r, &["--resume-from", flags[0]]);
+            assert_eq!(tree(dir.path()), before, "{args:?} wrote files");
+        }
+    }
+    // Two at once: both are named.
+    let r = jamrec(
+        dir.path(),
+        &[
+            "run",
+            "--resume-from",
+            &from,
+            "--out",
+            "fork",
+            "--n",
+            "16",
+            "--seed",
+            "2",
+        ],
+    );
+    assert_input_error(&r, &["--n", "--seed"]);
+    assert_eq!(tree(dir.path()), before);
+}
+
+#[test]
+fn from_state_without_resume_from_exits_2() {
+    let dir = temp();
+    for args in [
+        &["run", "--from-state", "1"][..],
+        &["run", "--quiet", "--n", "16", "--from-state", "0"][..],
+    ] {
+        let r = jamrec(dir.path(), args);
+        assert_input_error(&r, &["--resume-from"]);
+        assert!(tree(dir.path()).is_empty(), "{:?}", tree(dir.path()));
+    }
+}
+
+#[test]
+fn resume_from_a_missing_empty_or_foreign_file_exits_2_and_leaves_nothing() {
+    let dir = temp();
+    fs::write(dir.path().join("empty.mcap"), "").expect("write");
+    fs::write(dir.path().join("text.mcap"), "not a recording\n").expect("write");
+    copy_data("packing_d2_n16.json", dir.path());
+    let cases: &[(&str, &[&str])] = &[
+        ("missing.mcap", &["missing.mcap", "No such file"]),
+        ("empty.mcap", &["empty.mcap", "empty"]),
+        ("text.mcap", &["text.mcap", "not an mcap recording"]),
+        (
+            "packing_d2_n16.json",
+            &["packing_d2_n16.json", "not an mcap recording"],
+        ),
+    ];
+    let before = tree(dir.path());
+    for (file, needles) in cases {
+        for extra in [
+            &[][..],
+            &["--out", "fork"][..],
+            &["--from-state", "1", "--jsonl", "c.jsonl"][..],
+        ] {
+            let mut args = vec!["run", "--quiet", "--resume-from", file];
+            args.extend_from_slice(extra);
+            let r = jamrec(dir.path(), &args);
+            assert_input_error(&r, needles);
+            assert_eq!(tree(dir.path()), before, "{args:?} left files");
+        }
+    }
+}
+
+/// Forking a finished run at any of its states (and at the default, the last
+/// one) gives a new recording with the same messages and the same table.
+#[test]
+fn forking_a_finished_run_reproduces_its_messages() {
+    let dir = temp();
+    let (original, table) = finished_run(dir.path());
+    let orig_bytes = fs::read(dir.path().join("orig.jsonl")).expect("read");
+    let from = format!("runs/{RUN_ID}.mcap");
+    let mcap = fs::read(dir.path().join(&from)).expect("read");
+    for k in [Some("1"), Some("0"), Some("2"), None] {
+        let name = format!("fork-{}", k.unwrap_or("last"));
+        let jsonl = format!("{name}.jsonl");
+        let mut args = vec![
+            "run",
+            "--resume-from",
+            from.as_str(),
+            "--out",
+            name.as_str(),
+            "--no-timings",
+            "--jsonl",
+            jsonl.as_str(),
+        ];
+        if let Some(k) = k {
+            args.extend_from_slice(&["--from-state", k]);
+        }
+        let r = jamrec(dir.path(), &args);
+        assert_success(&r);
+        assert!(r.stderr.is_empty(), "{}", r.describe());
+        let own = format!("{name}/{RUN_ID}.mcap");
+        assert_finished_mcap(&dir.path().join(&own));
+        assert_eq!(
+            r.stdout.lines().last(),
+            Some(format!("recording: {own}").as_str()),
+            "{}",
+            r.describe()
+        );
+        assert_eq!(
+            table_of(&r.stdout),
+            table_of(&table),
+            "the table of --from-state {k:?}"
+        );
+        let fork = read_records(&dir.path().join(&jsonl));
+        assert_eq!(fork.len(), original.len(), "--from-state {k:?}");
+        for (i, (a, b)) in original.iter().zip(&fork).enumerate() {
+            assert_eq!(a, b, "--from-state {k:?}: message {} differs", i + 1);
+        }
+        assert!(
+            fs::read(dir.path().join(&jsonl)).expect("read") == orig_bytes,
+            "--from-state {k:?}: the JSON Lines copies differ"
+        );
+        assert_recording_matches(dir.path(), &own, &original);
+    }
+    assert_eq!(
+        fs::read(dir.path().join(&from)).expect("read"),
+        mcap,
+        "the original is untouched"
+    );
+    assert_no_partial(dir.path());
+}
+
+/// A fork needs a state the recording holds, and does not replace the
+/// recording it reads without `--force`; either refusal leaves nothing: no
+/// output directory, no `.mcap`, no `.partial`, no `--jsonl` or
+/// `--rerun-save` file.
+#[test]
+fn resume_from_rejects_a_missing_state_and_its_own_recording() {
+    let dir = temp();
+    finished_run(dir.path());
+    let from = format!("runs/{RUN_ID}.mcap");
+    let before = tree(dir.path());
+
+    let r = jamrec(dir.path(), &["run", "--quiet", "--resume-from", &from]);
+    assert_input_error(&r, &[&from, "resumed from", "--force"]);
+    assert_eq!(tree(dir.path()), before);
+
+    let cases: &[&[&str]] = &[
+        &["--out", "fork"],
+        &["--out", "fork", "--jsonl", "f.jsonl"],
+        &["--out", "fork", "--rerun-save", "f.rrd"],
+        &["--out", "runs", "--force"],
+    ];
+    let mut left = Vec::new();
+    for extra in cases {
+        let mut args = vec![
+            "run",
+            "--quiet",
+            "--resume-from",
+            &from,
+            "--from-state",
+            "3",
+        ];
+        args.extend_from_slice(extra);
+        let r = jamrec(dir.path(), &args);
+        assert_input_error(&r, &["state 3", "not a complete accepted state"]);
+        let after = tree(dir.path());
+        let extra_files: Vec<_> = after
+            .iter()
+            .filter(|p| !before.contains(p))
+            .cloned()
+            .collect();
+        if !extra_files.is_empty() {
+            left.push(format!("{args:?} left {extra_files:?}"));
+            for p in extra_files.iter().rev() {
+                let p = dir.path().join(p);
+                if p.is_dir() {
+                    fs::remove_dir_all(&p).expect("clean up");
+                } else if p.exists() {
+                    fs::remove_file(&p).expect("clean up");
+                }
+            }
+        }
+        assert_finished_mcap(&dir.path().join(&from));
+    }
+    assert!(
+        left.is_empty(),
+        "an impossible fork leaves nothing:\n{}",
+        left.join("\n")
+    );
+}
+
+/// Byte offsets just past each Chunk record (opcode 0x06) of an MCAP file:
+/// the places where a crashed run's file can end. The writer closes a chunk
+/// after each accepted state has been processed and after the run end, so
+/// with [`FAST`] the last four chunks hold (up to) state 0, state 1, state 2
+/// and the run end.
+fn chunk_ends(bytes: &[u8]) -> Vec<usize> {
+    assert!(bytes.starts_with(MCAP_MAGIC));
+    let mut at = MCAP_MAGIC.len();
+    let mut ends = Vec::new();
+    while at + 9 <= bytes.len() {
+        let opcode = bytes[at];
+        let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().expect("8 bytes"));
+        let end = at + 9 + usize::try_from(len).expect("a length");
+        if opcode == 0x06 {
+            ends.push(end);
+        }
+        if opcode == 0x02 {
+            break; // the footer
+        }
+        at = end;
+    }
+    ends
+}
+
+/// A crashed run's `.mcap.partial` (here: a finished recording cut after a
+/// chunk, or inside one) is resumed into its own name, or forked elsewhere;
+/// either way the finished recording holds the messages of the
+/// uninterrupted run.
+#[test]
+fn resuming_a_crash_record_completes_the_run() {
+    let dir = temp();
+    let (original, table) = finished_run(dir.path());
+    let mcap = fs::read(recording(dir.path(), "runs", RUN_ID)).expect("read");
+    let ends = chunk_ends(&mcap);
+    let n = ends.len();
+    assert!(n >= 4, "chunks end at {ends:?}");
+    // After the chunk of state 1, and halfway into the chunk of state 2.
+    let cuts = [ends[n - 3], (ends[n - 3] + ends[n - 2]) / 2];
+    for (i, cut) in cuts.into_iter().enumerate() {
+        let case = temp();
+        fs::create_dir(case.path().join("runs")).expect("mkdir");
+        let partial = format!("runs/{RUN_ID}.mcap.partial");
+        fs::write(case.path().join(&partial), &mcap[..cut]).expect("write");
+
+        let report = inspect(case.path(), &partial);
+        assert_eq!(report["complete"], false, "{report}");
+        assert_eq!(report["indexed"], false, "{report}");
+        assert_eq!(report["has_run_end"], false, "{report}");
+        assert!(report["damage"].is_string(), "{report}");
+        assert_eq!(report["last_state"]["state_index"], 1, "cut {i}: {report}");
+
+        // Forked into another directory: the crash record stays.
+        let r = jamrec(
+            case.path(),
+            &[
+                "run",
+                "--resume-from",
+                &partial,
+                "--out",
+                "fork",
+                "--no-timings",
+                "--jsonl",
+                "fork.jsonl",
+            ],
+        );
+        assert_success(&r);
+        assert!(
+            r.stderr.starts_with("note: ") && r.stderr.lines().count() == 1,
+            "one note on the damage\n{}",
+            r.describe()
+        );
+        assert_eq!(table_of(&r.stdout), table_of(&table), "cut {i}");
+        assert_finished_mcap(&recording(case.path(), "fork", RUN_ID));
+        let fork = read_records(&case.path().join("fork.jsonl"));
+        assert!(
+            fork == original,
+            "cut {i}: the fork differs from the uninterrupted run"
+        );
+        assert!(case.path().join(&partial).exists(), "the input is kept");
+
+        // Resumed into its own name: the crash record becomes the recording.
+        let r = jamrec(
+            case.path(),
+            &[
+                "run",
+                "--quiet",
+                "--resume-from",
+                &partial,
+                "--no-timings",
+                "--jsonl",
+                "cont.jsonl",
+            ],
+        );
+        assert_success(&r);
+        assert_finished_mcap(&recording(case.path(), "runs", RUN_ID));
+        assert_no_partial(case.path());
+        let cont = read_records(&case.path().join("cont.jsonl"));
+        assert!(
+            cont == original,
+            "cut {i}: the continuation differs from the uninterrupted run"
+        );
+        assert_recording_matches(case.path(), &format!("runs/{RUN_ID}.mcap"), &original);
+    }
+}
+
+/// A crash record with no complete accepted state (cut after the chunk of
+/// state 0: nothing shows that its processing ended) cannot be resumed: exit
+/// 2, and the crash record is kept as it was, whether resumed into its own
+/// name or forked elsewhere; a fork leaves nothing behind.
+#[test]
+fn a_crash_record_without_a_complete_state_cannot_be_resumed_and_is_kept() {
+    let dir = temp();
+    finished_run(dir.path());
+    let mcap = fs::read(recording(dir.path(), "runs", RUN_ID)).expect("read");
+    let ends = chunk_ends(&mcap);
+    let cut = &mcap[..ends[ends.len() - 4]];
+
+    let case = temp();
+    fs::create_dir(case.path().join("runs")).expect("mkdir");
+    let partial = format!("runs/{RUN_ID}.mcap.partial");
+    fs::write(case.path().join(&partial), cut).expect("write");
+    let report = inspect(case.path(), &partial);
+    assert_eq!(report["last_state"]["state_index"], 0, "{report}");
+    let before = tree(case.path());
+    let mut problems = Vec::new();
+    for extra in [&["--out", "fork"][..], &[][..]] {
+        let mut args = vec!["run", "--quiet", "--no-timings", "--resume-from", &partial];
+        args.extend_from_slice(extra);
+        let r = jamrec(case.path(), &args);
+        assert_eq!(r.code, Some(2), "{args:?}\n{}", r.describe());
+        assert!(
+            r.stderr
+                .ends_with("error: cannot resume: the recording has no complete accepted state\n"),
+            "{args:?}\n{}",
+            r.describe()
+        );
+        if !fs::read(case.path().join(&partial)).is_ok_and(|b| b == cut) {
+            problems.push(format!(
+                "{args:?} destroyed the crash record it was asked to resume"
+            ));
+            fs::write(case.path().join(&partial), cut).expect("restore");
+        }
+        let after = tree(case.path());
+        if after != before {
+            problems.push(format!("{args:?} left {after:?}"));
+            let _ = fs::remove_dir_all(case.path().join("fork"));
+        }
+    }
+    assert!(problems.is_empty(), "{}", problems.join("\n"));
+}
+
+/// `--jsonl` onto the own recording's `.partial` is an overlap of outputs:
+/// exit 2 with or without `--force`, leaving nothing (with `--force` the run
+/// used to leave a JSON Lines file that looks like a crash record).
+#[test]
+fn jsonl_naming_the_own_partial_recording_exits_2() {
+    let partial = format!("runs/{RUN_ID}.mcap.partial");
+    let mut problems = Vec::new();
+    for extra in [&[][..], &["--force"][..]] {
+        let dir = temp();
+        let mut args = vec!["--quiet", "--jsonl", &partial];
+        args.extend_from_slice(extra);
+        let r = run_fast(dir.path(), &args);
+        if r.code != Some(2) || !r.stderr.contains(&partial) || r.stderr.lines().count() != 1 {
+            problems.push(format!("{args:?}: {}", r.describe()));
+        }
+        if !tree(dir.path()).is_empty() {
+            problems.push(format!("{args:?} left {:?}", tree(dir.path())));
+        }
+    }
+    assert!(problems.is_empty(), "{}", problems.join("\n"));
 }

@@ -226,6 +226,14 @@ fn plan(args: RunArgs) -> Result<Plan, Failure> {
         params.command_line = std::env::args().collect::<Vec<_>>().join(" ");
     }
     params.validate().map_err(Failure::input)?;
+    if let Some((messages, k)) = &resume {
+        // Check the resume point before any file is touched.
+        let check = match params.dim {
+            2 => resume_point::<2>(messages, &params, *k).map(|_| ()),
+            _ => resume_point::<3>(messages, &params, *k).map(|_| ()),
+        };
+        check.map_err(Failure::input)?;
+    }
     let out_dir = args
         .out
         .or(cfg.out)
@@ -234,7 +242,8 @@ fn plan(args: RunArgs) -> Result<Plan, Failure> {
     let jsonl = args.jsonl.or(cfg.jsonl);
     let force = args.force || cfg.force.unwrap_or(false);
     if let Some(j) = &jsonl {
-        if same_path(j, &out_file) {
+        let own_partial = JsonlSink::partial_path(&out_file).map_err(Failure::input)?;
+        if same_path(j, &out_file) || same_path(j, &own_partial) {
             return Err(Failure::input(anyhow::anyhow!(
                 "--jsonl {} is the run's own recording in --out; choose another path",
                 j.display()
@@ -256,7 +265,11 @@ fn plan(args: RunArgs) -> Result<Plan, Failure> {
         connect: args.rerun_connect.clone(),
     };
     if let Some(r) = &rerun.save {
-        if same_path(r, &out_file) || jsonl.as_ref().is_some_and(|j| same_path(j, r)) {
+        let own_partial = JsonlSink::partial_path(&out_file).map_err(Failure::input)?;
+        if same_path(r, &out_file)
+            || same_path(r, &own_partial)
+            || jsonl.as_ref().is_some_and(|j| same_path(j, r))
+        {
             return Err(Failure::input(anyhow::anyhow!(
                 "--rerun-save {} overlaps another output",
                 r.display()
@@ -322,17 +335,27 @@ fn plan(args: RunArgs) -> Result<Plan, Failure> {
     })
 }
 
-/// Removes the partial files of sinks created so far (bad input: nothing
-/// may be left behind).
-fn discard(partials: &[PathBuf]) {
-    for p in partials {
+/// Removes the files of sinks created so far and the directories created
+/// for them, innermost first (bad input: nothing may be left behind).
+fn discard(files: &[PathBuf], dirs: &[PathBuf]) {
+    for p in files {
         let _ = std::fs::remove_file(p);
+    }
+    for d in dirs {
+        let _ = std::fs::remove_dir(d);
     }
 }
 
 pub fn run(args: RunArgs) -> Result<(), Failure> {
     let plan = plan(args)?;
-    if let Some(dir) = plan.out_file.parent() {
+    // Directories created here are removed again if the input turns out bad.
+    let mut created: Vec<PathBuf> = Vec::new();
+    if let Some(dir) = plan.out_file.parent().filter(|d| !d.as_os_str().is_empty()) {
+        let mut missing = Some(dir);
+        while let Some(d) = missing.filter(|d| !d.as_os_str().is_empty() && !d.exists()) {
+            created.push(d.to_path_buf());
+            missing = d.parent();
+        }
         std::fs::create_dir_all(dir).map_err(|e| {
             Failure::input(anyhow::anyhow!(
                 "cannot create output directory {}: {e}",
@@ -358,17 +381,20 @@ pub fn run(args: RunArgs) -> Result<(), Failure> {
             }
             Err(e) => {
                 drop(sinks);
-                discard(&partials);
+                discard(&partials, &created);
                 return Err(Failure::input(e));
             }
         }
     }
     if plan.rerun.any() {
+        if let Some(r) = &plan.rerun.save {
+            partials.push(r.clone());
+        }
         match RerunSink::new(&plan.rerun, plan.params.dim, "jamrec") {
             Ok(r) => sinks.push(r),
             Err(e) => {
                 drop(sinks);
-                discard(&partials);
+                discard(&partials, &created);
                 return Err(Failure::input(e));
             }
         }
@@ -401,7 +427,7 @@ pub fn run(args: RunArgs) -> Result<(), Failure> {
         // Nothing was simulated: leave nothing behind.
         Err(e @ (ProtocolError::InvalidParams(_) | ProtocolError::Resume(_))) => {
             drop(sinks);
-            discard(&partials);
+            discard(&partials, &created);
             Err(Failure::input(e))
         }
         // The recording stays as <file>.partial: it holds everything up to the failure.
