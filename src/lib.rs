@@ -3,8 +3,10 @@
 //!
 //! The modules follow a fixed dependency order (see `../shared/STYLE.md`):
 //! [`space`] -> [`energy`] -> [`minimize`] -> [`elastic`] -> [`protocol`] ->
-//! [`record`]. [`msg`] holds the message types generated from `schemas/`.
+//! [`record`]. [`msg`] holds the message types generated from `schemas/`;
+//! [`analysis`] depends only on them and the recording reader.
 
+pub mod analysis;
 pub mod elastic;
 pub mod energy;
 pub mod minimize;

@@ -335,6 +335,16 @@ fn plan(args: RunArgs) -> Result<Plan, Failure> {
     })
 }
 
+/// Keeps the messages in memory for the end-of-run analyses.
+struct Collect(std::rc::Rc<std::cell::RefCell<Vec<Message>>>);
+
+impl Sink for Collect {
+    fn emit(&mut self, m: &Message) -> Result<(), jamrec::record::RecordError> {
+        self.0.borrow_mut().push(m.clone());
+        Ok(())
+    }
+}
+
 /// Removes the files of sinks created so far and the directories created
 /// for them, innermost first (bad input: nothing may be left behind).
 fn discard(files: &[PathBuf], dirs: &[PathBuf]) {
@@ -401,6 +411,9 @@ pub fn run(args: RunArgs) -> Result<(), Failure> {
     }
     let targets = plan.params.protocol.targets().len();
     sinks.push(ProgressSink::new(targets, plan.quiet));
+    // The end-of-run summary runs the replay analyses on the live messages.
+    let live = std::rc::Rc::new(std::cell::RefCell::new(Vec::new()));
+    sinks.push(Collect(live.clone()));
     let p = &plan.params;
     let result = match (&plan.resume, p.dim) {
         (None, 2) => run_trajectory::<2>(p, &mut sinks),
@@ -421,6 +434,22 @@ pub fn run(args: RunArgs) -> Result<(), Failure> {
                 return Ok(());
             }
             let mut text = table::render(&summary, plan.params.protocol.numeric_g);
+            if let Ok(a) = jamrec::analysis::analyze(&live.borrow(), true) {
+                let points = a
+                    .changes
+                    .iter()
+                    .filter(|c| c.kind == jamrec::analysis::ChangeKind::Point)
+                    .count();
+                text.push_str(&format!(
+                    "{} geometrical families; contact changes: {} point, {} jump{}\n",
+                    a.families.len(),
+                    points,
+                    a.changes.len() - points,
+                    a.p_minus.map_or(String::new(), |p| format!(
+                        "; the onset family's G turns negative at P_- = {p:.4e}"
+                    ))
+                ));
+            }
             text.push_str(&format!("recording: {}\n", plan.out_file.display()));
             crate::print_out(&text)
         }

@@ -1,0 +1,142 @@
+//! Ensemble statistics over initial conditions (PHYSICS.md 7), per
+//! `(d, N, alpha)` group, on the common grid of target pressures.
+
+use std::collections::BTreeMap;
+
+use super::{Decomposed, Family, Trajectory};
+
+/// The key of an ensemble: dimension, N and alpha in thousandths.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize)]
+pub struct GroupKey {
+    /// Dimension.
+    pub dim: u32,
+    /// Number of particles.
+    pub n: u32,
+    /// alpha * 1000, rounded.
+    pub alpha_milli: i64,
+}
+
+impl GroupKey {
+    /// The key of a trajectory.
+    #[must_use]
+    pub fn of(t: &Trajectory) -> Self {
+        Self {
+            dim: t.header.dim,
+            n: t.header.n,
+            alpha_milli: (t.header.alpha * 1000.0).round() as i64,
+        }
+    }
+
+    /// alpha.
+    #[must_use]
+    pub fn alpha(&self) -> f64 {
+        self.alpha_milli as f64 / 1000.0
+    }
+}
+
+/// Mean and standard error of the values present.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct MeanSe {
+    /// Mean.
+    pub mean: f64,
+    /// Standard error of the mean (NaN for one value).
+    pub se: f64,
+    /// Number of values.
+    pub n: usize,
+}
+
+/// Mean and standard error.
+#[must_use]
+pub fn mean_se(v: &[f64]) -> MeanSe {
+    let n = v.len();
+    if n == 0 {
+        return MeanSe {
+            mean: f64::NAN,
+            se: f64::NAN,
+            n,
+        };
+    }
+    let mean = v.iter().sum::<f64>() / n as f64;
+    let se = if n > 1 {
+        (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64 / n as f64).sqrt()
+    } else {
+        f64::NAN
+    };
+    MeanSe { mean, se, n }
+}
+
+/// The ensemble at one target pressure.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct GridPoint {
+    /// Target pressure.
+    pub target: f64,
+    /// `<G>`.
+    pub g: MeanSe,
+    /// `<G_f>`.
+    pub g_f: MeanSe,
+    /// `<G_r>`.
+    pub g_r: MeanSe,
+    /// `<N_c - N_c^0>`.
+    pub excess: MeanSe,
+    /// Fraction of packings with `G < 0`.
+    pub frac_negative: f64,
+}
+
+/// `P_-`: where the isostatic onset family's G first turns negative,
+/// interpolated linearly in `(log P, G)` between the last state with `G >= 0`
+/// and the first with `G < 0`; the first state's pressure if it is already
+/// negative; `None` if the family never turns negative or is not isostatic.
+#[must_use]
+pub fn p_minus(t: &Trajectory, families: &[Family]) -> Option<f64> {
+    let f = families.first().filter(|f| f.is_isostatic())?;
+    let mut prev: Option<(f64, f64)> = None;
+    for &k in &f.states {
+        let s = &t.states[k];
+        if s.g < 0.0 {
+            return Some(match prev {
+                None => s.pressure,
+                Some((p0, g0)) => {
+                    let (l0, l1) = (p0.ln(), s.pressure.ln());
+                    (l0 + (l1 - l0) * g0 / (g0 - s.g)).exp()
+                }
+            });
+        }
+        prev = Some((s.pressure, s.g));
+    }
+    None
+}
+
+/// Ensemble statistics of one group on the targets all its trajectories
+/// share.
+#[must_use]
+pub fn grid(decomposed: &[Vec<Decomposed>]) -> Vec<GridPoint> {
+    let mut by_target: BTreeMap<u64, Vec<&Decomposed>> = BTreeMap::new();
+    for traj in decomposed {
+        for d in traj {
+            by_target.entry(d.target.to_bits()).or_default().push(d);
+        }
+    }
+    let mut out: Vec<GridPoint> = by_target
+        .into_values()
+        .map(|ds| {
+            let pick = |f: fn(&Decomposed) -> f64| {
+                ds.iter()
+                    .map(|d| f(d))
+                    .filter(|x| x.is_finite())
+                    .collect::<Vec<_>>()
+            };
+            let g = pick(|d| d.g);
+            GridPoint {
+                target: ds[0].target,
+                frac_negative: g.iter().filter(|&&x| x < 0.0).count() as f64
+                    / g.len().max(1) as f64,
+                g: mean_se(&g),
+                g_f: mean_se(&pick(|d| d.g_f)),
+                g_r: mean_se(&pick(|d| d.g_r)),
+                excess: mean_se(&pick(|d| f64::from(d.excess_contacts))),
+            }
+        })
+        .collect();
+    out.sort_by(|a, b| a.target.total_cmp(&b.target));
+    out
+}

@@ -1,0 +1,65 @@
+//! The analyses of PHYSICS.md 6 and 7, computed from recorded messages alone.
+//!
+//! This module depends only on the message types ([`crate::msg`]) and the
+//! recording layer's [`Message`](crate::record::Message) / reader, never on
+//! the simulator (`space`, `energy`, `minimize`, `elastic`, `protocol`):
+//! `jamreplay` rebuilds everything from recordings, and `jamrec run` calls
+//! the same code on its in-memory messages for its summary.
+
+pub mod archive;
+mod changes;
+mod decompose;
+mod ensemble;
+mod families;
+pub mod fit;
+mod trajectory;
+
+pub use changes::{
+    ChangeKind, ClassifiedChange, JUMP_DISPLACEMENT_MIN, POINT_SLOPE_MIN, changes, classify,
+};
+pub use decompose::{Decomposed, decompose};
+pub use ensemble::{GridPoint, GroupKey, MeanSe, grid, mean_se, p_minus};
+pub use families::{Family, families};
+pub use trajectory::{StatePoint, Trajectory};
+
+use crate::record::Message;
+
+/// Why an analysis cannot run.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum AnalysisError {
+    /// The messages have no run header.
+    #[error("no run header: not a recording of a trajectory")]
+    NoHeader,
+}
+
+/// Everything per trajectory.
+#[derive(Clone, Debug)]
+pub struct RunAnalysis {
+    /// The trajectory.
+    pub trajectory: Trajectory,
+    /// Its families.
+    pub families: Vec<Family>,
+    /// Its classified changes.
+    pub changes: Vec<ClassifiedChange>,
+    /// `G = G_f + G_r` on every state.
+    pub decomposed: Vec<Decomposed>,
+    /// `P_-` of the onset family.
+    pub p_minus: Option<f64>,
+}
+
+/// Runs every per-trajectory analysis on a message stream.
+pub fn analyze(messages: &[Message], include_point: bool) -> Result<RunAnalysis, AnalysisError> {
+    let trajectory = Trajectory::from_messages(messages)?;
+    let families = families(&trajectory);
+    let changes = changes(&trajectory);
+    let decomposed = decompose(&trajectory, &changes, include_point);
+    let p_minus = p_minus(&trajectory, &families);
+    Ok(RunAnalysis {
+        trajectory,
+        families,
+        changes,
+        decomposed,
+        p_minus,
+    })
+}

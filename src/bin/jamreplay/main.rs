@@ -1,0 +1,190 @@
+//! `jamreplay`: the analyses of PHYSICS.md 6 and 7 rebuilt from recordings
+//! alone (it never runs the simulator). Inputs are `.mcap` recordings, or
+//! directories searched recursively for them.
+//!
+//! Exit codes: 0 success; 1 an analysis or output failed; 2 bad input (no
+//! recordings, unreadable or foreign files, bad flags). Errors are one line.
+
+mod figures;
+mod load;
+mod report;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand};
+
+/// Rebuild families, point/jump changes, G = G_f + G_r, fits and ensemble
+/// statistics from jamrec recordings.
+#[derive(Debug, Parser)]
+#[command(name = "jamreplay", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+/// Inputs and output format shared by every command.
+#[derive(Debug, Args)]
+pub struct Common {
+    /// Recordings (.mcap, .mcap.partial) or directories of them
+    #[arg(required = true, value_name = "RUNS")]
+    pub runs: Vec<PathBuf>,
+    /// JSON on stdout instead of tables
+    #[arg(long)]
+    pub json: bool,
+    /// Leave point changes out of G_r (PHYSICS.md 7 offers this for alpha > 2)
+    #[arg(long)]
+    pub exclude_point: bool,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Geometrical families of each trajectory
+    Families(Common),
+    /// Contact changes, classified point or jump, with DeltaG
+    Changes(Common),
+    /// G = G_f + G_r on every accepted state
+    Decompose(Common),
+    /// Per family: G = A P^e - B P (and G_a, G_n), P_0, G_0
+    Fit(Common),
+    /// Ensemble means on the target grid, F(P), P_-, the p-norm fit of <G>
+    Ensemble(Common),
+    /// Write the Parquet dataset (zstd; Hive partitions dim=/n=/alpha_milli=)
+    Archive(Output),
+    /// Write every figure the runs support (PNG + SVG), the tables and report.md
+    Report(Output),
+}
+
+/// Commands that write a directory.
+#[derive(Debug, Args)]
+pub struct Output {
+    #[command(flatten)]
+    pub common: Common,
+    /// Output directory
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Write into an existing non-empty directory
+    #[arg(long)]
+    pub force: bool,
+}
+
+fn parse() -> Result<Cli, ExitCode> {
+    match Cli::try_parse() {
+        Ok(c) => Ok(c),
+        Err(e) if !e.use_stderr() => {
+            let _ = e.print();
+            Err(ExitCode::SUCCESS)
+        }
+        Err(e) => {
+            let text = e.to_string();
+            let head: Vec<&str> = text
+                .lines()
+                .take_while(|l| !l.trim().is_empty())
+                .map(str::trim)
+                .collect();
+            let line = head.join(" ");
+            eprintln!(
+                "error: {} (see --help)",
+                line.strip_prefix("error: ").unwrap_or(&line)
+            );
+            Err(ExitCode::from(2))
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = match parse() {
+        Ok(c) => c,
+        Err(code) => return code,
+    };
+    let (common, which) = match &cli.command {
+        Command::Archive(o) | Command::Report(o) => return write_dir(&cli.command, o),
+        Command::Families(c) => (c, report::Which::Families),
+        Command::Changes(c) => (c, report::Which::Changes),
+        Command::Decompose(c) => (c, report::Which::Decompose),
+        Command::Fit(c) => (c, report::Which::Fit),
+        Command::Ensemble(c) => (c, report::Which::Ensemble),
+    };
+    let runs = match load::load(&common.runs, !common.exclude_point) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            return ExitCode::from(2);
+        }
+    };
+    let text = report::render(which, &runs, common.json);
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            eprintln!("error: cannot write the output: {e}");
+            ExitCode::from(1)
+        }
+        _ => ExitCode::SUCCESS,
+    }
+}
+
+/// `archive` and `report`.
+fn write_dir(command: &Command, o: &Output) -> ExitCode {
+    if o.out.exists()
+        && !o.force
+        && std::fs::read_dir(&o.out)
+            .map(|mut d| d.next().is_some())
+            .unwrap_or(true)
+    {
+        eprintln!(
+            "error: {} exists and is not empty (use --force)",
+            o.out.display()
+        );
+        return ExitCode::from(2);
+    }
+    let runs = match load::load(&o.common.runs, !o.common.exclude_point) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            return ExitCode::from(2);
+        }
+    };
+    if let Err(e) = std::fs::create_dir_all(&o.out) {
+        eprintln!("error: cannot create {}: {e}", o.out.display());
+        return ExitCode::from(1);
+    }
+    let result = match command {
+        Command::Archive(_) => archive(&runs, o),
+        _ => report::write_report(&runs, &o.out),
+    };
+    match result {
+        Ok(text) => {
+            print!("{text}");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn archive(runs: &[load::Loaded], o: &Output) -> anyhow::Result<String> {
+    use jamrec::analysis::archive::{ArchiveInput, write_archive};
+    let inputs: Vec<ArchiveInput<'_>> = runs
+        .iter()
+        .map(|r| ArchiveInput {
+            path: &r.path,
+            messages: &r.messages,
+            analysis: &r.analysis,
+            complete: r.complete,
+        })
+        .collect();
+    let files = write_archive(&o.out, &inputs, !o.common.exclude_point)?;
+    let mut text = format!(
+        "{} recordings archived into {} files under {}\n",
+        runs.len(),
+        files.len(),
+        o.out.display()
+    );
+    for f in &files {
+        text.push_str(&format!("  {}\n", f.display()));
+    }
+    Ok(text)
+}
