@@ -11,8 +11,8 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use arrow::array::{
-    ArrayRef, BooleanArray, FixedSizeListArray, Float64Array, Int32Array, Int64Array, ListArray,
-    StringArray, UInt32Array, UInt64Array,
+    ArrayRef, BooleanArray, FixedSizeListArray, Float64Array, Int32Array, ListArray, StringArray,
+    UInt32Array, UInt64Array,
 };
 use arrow::buffer::OffsetBuffer;
 use arrow::datatypes::{DataType, Field, Schema};
@@ -141,13 +141,18 @@ impl Table {
     }
 }
 
-/// The partition columns, repeated on every row.
+/// The partition columns, repeated on every row, as `int32`: the type the
+/// Hive-partition readers (pyarrow, polars, DuckDB) infer from the paths, so
+/// stored and inferred columns merge.
 fn partition_columns(t: &mut Table, key: GroupKey, rows: usize) {
-    t.col("dim", Arc::new(UInt32Array::from(vec![key.dim; rows])));
-    t.col("n", Arc::new(UInt32Array::from(vec![key.n; rows])));
+    t.col(
+        "dim",
+        Arc::new(Int32Array::from(vec![key.dim as i32; rows])),
+    );
+    t.col("n", Arc::new(Int32Array::from(vec![key.n as i32; rows])));
     t.col(
         "alpha_milli",
-        Arc::new(Int64Array::from(vec![key.alpha_milli; rows])),
+        Arc::new(Int32Array::from(vec![key.alpha_milli as i32; rows])),
     );
 }
 

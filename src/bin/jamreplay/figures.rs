@@ -400,6 +400,10 @@ fn fig_affine_nonaffine(ctx: &Ctx<'_>) -> Option<Spec> {
     )
 }
 
+/// A coefficient to histogram: symbol, whether it multiplies `P^e` (else
+/// `P`), and how to get it from a family.
+type Coefficient<'s> = (&'s str, bool, fn(&IsoFamily) -> Option<f64>);
+
 /// Per `(d, alpha)` one row of two histograms (the two coefficients), bars of
 /// the groups side by side within each bin. `which`: symbol, whether it is a
 /// coefficient of `P^e` (units of `G / P^e`; else of `P`, dimensionless), value.
@@ -407,7 +411,7 @@ fn coefficient_histograms(
     ctx: &Ctx<'_>,
     name: &str,
     title: &str,
-    which: [(&str, bool, fn(&IsoFamily) -> Option<f64>); 2],
+    which: [Coefficient<'_>; 2],
     what: &str,
 ) -> Option<Spec> {
     let mut panels = Vec::new();
@@ -798,6 +802,14 @@ fn group_grid(members: &[&Loaded]) -> Vec<jamrec::analysis::GridPoint> {
     grid(&decomposed)
 }
 
+/// An ensemble quantity to plot: name, colour, marker, `(mean, se)`.
+type Quantity = (
+    &'static str,
+    RGBColor,
+    Marker,
+    fn(&jamrec::analysis::GridPoint) -> (f64, f64),
+);
+
 /// 6. `<G>`, `|<G_f>|`, `<G_r>` vs `P` with standard errors, per group.
 fn fig_ensemble_g(ctx: &Ctx<'_>) -> Option<Spec> {
     let mut panels = Vec::new();
@@ -810,12 +822,7 @@ fn fig_ensemble_g(ctx: &Ctx<'_>) -> Option<Spec> {
         let mut series = Vec::new();
         let mut dropped = [0usize; 3];
         // <G> last, on top: where G_r = 0 it coincides with |<G_f>|.
-        let quantities: [(
-            &str,
-            RGBColor,
-            Marker,
-            fn(&jamrec::analysis::GridPoint) -> (f64, f64),
-        ); 3] = [
+        let quantities: [Quantity; 3] = [
             ("|⟨G_f⟩|", palette(0), Marker::Square, |g| {
                 (g.g_f.mean.abs(), g.g_f.se)
             }),
@@ -1829,7 +1836,7 @@ fn draw_panel<DB: DrawingBackend>(cell: &DrawingArea<DB, Shift>, p: &Panel) -> a
     for d in &drawn {
         for &(lo, hi) in d.err.iter().flatten() {
             ys.push(hi);
-            if lo.is_finite() && (p.y.scale == Scale::Lin || !(lo < lowest - 1.0)) {
+            if lo.is_finite() && (p.y.scale == Scale::Lin || lo >= lowest - 1.0) {
                 ys.push(lo);
             }
         }
@@ -2072,7 +2079,7 @@ fn draw_panel<DB: DrawingBackend>(cell: &DrawingArea<DB, Shift>, p: &Panel) -> a
             } => {
                 let (dx, dy) = (to.0 - from.0, to.1 - from.1);
                 let len = dx.hypot(dy);
-                if !(len > 0.0) {
+                if len.is_nan() || len <= 0.0 {
                     continue;
                 }
                 let head = 0.3 * len;
@@ -2222,7 +2229,7 @@ impl Ranged for TickedAxis {
 
     fn map(&self, value: &f64, limit: (i32, i32)) -> i32 {
         let span = self.hi - self.lo;
-        if !(span > 0.0) {
+        if span.is_nan() || span <= 0.0 {
             return (limit.0 + limit.1) / 2;
         }
         let t = (value - self.lo) / span;
@@ -2461,7 +2468,7 @@ fn ticks(axis: &Axis, lo: f64, hi: f64) -> Ticks {
             let bold = if n_dec >= 3 {
                 let step = (n_dec as usize).div_ceil(8).max(1);
                 (k0..=k1)
-                    .filter(|k| (k - k0) as usize % step == 0)
+                    .filter(|k| ((k - k0) as usize).is_multiple_of(step))
                     .map(|k| k as f64)
                     .collect()
             } else {
@@ -2572,6 +2579,9 @@ fn axis_desc(label: &str, exp: i32) -> String {
     }
 }
 
+/// One edge of the clip rectangle: inside test and intersection with it.
+type ClipEdge = (fn(&Clip, Pt) -> bool, fn(&Clip, Pt, Pt) -> Pt);
+
 /// The rectangle shapes are clipped to.
 #[derive(Clone, Copy)]
 struct Clip {
@@ -2618,7 +2628,7 @@ impl Clip {
     fn polygon(&self, poly: &[Pt]) -> Vec<Pt> {
         let mut out = poly.to_vec();
         // (inside test, intersection with the edge) for the four edges.
-        let edges: [(fn(&Self, Pt) -> bool, fn(&Self, Pt, Pt) -> Pt); 4] = [
+        let edges: [ClipEdge; 4] = [
             (|c, p| p.0 >= c.x0, |c, a, b| lerp_x(a, b, c.x0)),
             (|c, p| p.0 <= c.x1, |c, a, b| lerp_x(a, b, c.x1)),
             (|c, p| p.1 >= c.y0, |c, a, b| lerp_y(a, b, c.y0)),
