@@ -1,0 +1,183 @@
+//! `jamreplay` at the process boundary: every command on real recordings
+//! (complete, partial, mixed groups), JSON output, and bad input.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+const JAMREC: &str = env!("CARGO_BIN_EXE_jamrec");
+const JAMREPLAY: &str = env!("CARGO_BIN_EXE_jamreplay");
+
+fn run(bin: &str, dir: &Path, args: &[&str]) -> Output {
+    Command::new(bin)
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("spawn")
+}
+
+fn record(dir: &Path, n: &str, seed: &str, alpha: &str) {
+    let (pmin, pmax) = if alpha == "2" {
+        ("1e-6", "1e-2")
+    } else {
+        ("1e-9", "1e-4")
+    };
+    let o = run(
+        JAMREC,
+        dir,
+        &[
+            "run",
+            "--n",
+            n,
+            "--seed",
+            seed,
+            "--alpha",
+            alpha,
+            "--p-min",
+            pmin,
+            "--p-max",
+            pmax,
+            "--per-decade",
+            "3",
+            "--quiet",
+            "--out",
+            "runs",
+        ],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+fn input_error(o: &Output, needle: &str) {
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.starts_with("error: ") && err.lines().count() == 1,
+        "{err}"
+    );
+    assert!(err.contains(needle), "{err} should name {needle}");
+    assert!(!err.contains("panicked"));
+}
+
+#[test]
+fn every_command_runs_on_an_ensemble_with_mixed_groups_and_a_partial_recording() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    for (n, s, a) in [
+        ("16", "1", "2"),
+        ("16", "2", "2"),
+        ("32", "1", "2"),
+        ("16", "1", "2.5"),
+    ] {
+        record(d, n, s, a);
+    }
+    // A crashed copy of one recording: cut in the middle of its data.
+    let full = std::fs::read(d.join("runs/d2-n32-a2000-s1.mcap")).expect("read");
+    std::fs::create_dir_all(d.join("crashed")).expect("mkdir");
+    std::fs::write(
+        d.join("crashed/d2-n32-a2000-s9.mcap.partial"),
+        &full[..full.len() / 3],
+    )
+    .expect("write");
+    for cmd in ["families", "changes", "decompose", "fit", "ensemble"] {
+        let o = run(JAMREPLAY, d, &[cmd, "runs", "crashed", "--json"]);
+        assert!(
+            o.status.success(),
+            "{cmd}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+        assert!(!v.is_null(), "{cmd}");
+        assert!(
+            String::from_utf8_lossy(&o.stderr).contains("partial recording"),
+            "{cmd}: the partial file is flagged"
+        );
+        let t = run(JAMREPLAY, d, &[cmd, "runs"]);
+        assert!(t.status.success() && !t.stdout.is_empty(), "{cmd} table");
+    }
+    // Families: one entry per recording; the first family of every run is isostatic.
+    let o = run(JAMREPLAY, d, &["families", "runs", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert_eq!(v.as_array().map(Vec::len), Some(4));
+    for run in v.as_array().into_iter().flatten() {
+        assert_eq!(
+            run["families"][0]["excess_contacts"], 0,
+            "{}",
+            run["run_id"]
+        );
+    }
+    // Ensemble: three groups (N = 16 and 32 at alpha 2, N = 16 at 2.5), flagged as mixed.
+    let o = run(JAMREPLAY, d, &["ensemble", "runs", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert_eq!(v["groups"].as_array().map(Vec::len), Some(3));
+    assert_eq!(v["mixed_groups"], true);
+    let text = run(JAMREPLAY, d, &["ensemble", "runs"]);
+    assert!(String::from_utf8_lossy(&text.stdout).contains("several (d, N, alpha) groups"));
+    // Decompose: G = G_f + G_r on every state.
+    let o = run(JAMREPLAY, d, &["decompose", "runs", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    for run in v.as_array().into_iter().flatten() {
+        for s in run["states"].as_array().into_iter().flatten() {
+            let (g, gf, gr) = (
+                s["g"].as_f64().expect("g"),
+                s["g_f"].as_f64().expect("g_f"),
+                s["g_r"].as_f64().expect("g_r"),
+            );
+            assert!((gf + gr - g).abs() <= 4.0 * f64::EPSILON * g.abs().max(gr.abs()));
+        }
+    }
+    // Archive and report write their directories, and refuse a non-empty one.
+    for cmd in ["archive", "report"] {
+        let o = run(JAMREPLAY, d, &[cmd, "runs", "--out", cmd]);
+        assert!(
+            o.status.success(),
+            "{cmd}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        input_error(
+            &run(JAMREPLAY, d, &[cmd, "runs", "--out", cmd]),
+            "not empty",
+        );
+        assert!(
+            run(JAMREPLAY, d, &[cmd, "runs", "--out", cmd, "--force"])
+                .status
+                .success()
+        );
+    }
+    assert!(d.join("report/report.md").exists());
+    assert!(
+        d.join("archive/states/dim=2/n=16/alpha_milli=2500/part-0.parquet")
+            .exists()
+    );
+}
+
+#[test]
+fn bad_inputs_exit_2_with_one_line() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    std::fs::create_dir_all(d.join("empty")).expect("mkdir");
+    input_error(&run(JAMREPLAY, d, &["families", "empty"]), "no recordings");
+    input_error(&run(JAMREPLAY, d, &["families", "missing"]), "missing");
+    std::fs::write(d.join("foreign.mcap"), b"not an mcap file at all").expect("write");
+    input_error(
+        &run(JAMREPLAY, d, &["changes", "foreign.mcap"]),
+        "not an mcap recording",
+    );
+    std::fs::write(d.join("empty.mcap"), b"").expect("write");
+    input_error(&run(JAMREPLAY, d, &["fit", "empty.mcap"]), "empty");
+    input_error(&run(JAMREPLAY, d, &["bogus"]), "bogus");
+    input_error(&run(JAMREPLAY, d, &["ensemble"]), "RUNS");
+    for cmd in [
+        "families",
+        "changes",
+        "decompose",
+        "fit",
+        "ensemble",
+        "archive",
+        "report",
+    ] {
+        let o = run(JAMREPLAY, d, &[cmd, "--help"]);
+        assert!(
+            o.status.success() && String::from_utf8_lossy(&o.stdout).contains("Usage"),
+            "{cmd} --help"
+        );
+    }
+}
