@@ -21,7 +21,6 @@
 //!   caught and reported as an error of that figure.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
@@ -415,7 +414,7 @@ fn coefficient_histograms(
     what: &str,
 ) -> Option<Spec> {
     let mut panels = Vec::new();
-    let mut counts = String::new();
+    let mut counts: Vec<String> = Vec::new();
     for kind in ctx.kinds() {
         let alpha = kind.1 as f64 / 1000.0;
         let e = (alpha - 2.0) / (alpha - 1.0);
@@ -435,12 +434,7 @@ fn coefficient_histograms(
             if n == 0 {
                 continue;
             }
-            let _ = write!(
-                counts,
-                "{}{sym} ({}): {n} values; ",
-                if counts.is_empty() { "" } else { " " },
-                kind_label(kind)
-            );
+            counts.push(format!("{sym} ({}): {n} values", kind_label(kind)));
             let hists = dodged_histograms(ctx, &values);
             let units = if !of_p_e {
                 format!("{sym} (dimensionless)")
@@ -464,8 +458,8 @@ fn coefficient_histograms(
     }
     let caption = format!(
         "{what}, one histogram per (d, α), bars of the (N, α) groups side by side in each bin. \
-         Families of ≥ {MIN_FIT_STATES} states. {}",
-        counts.trim_end()
+         Families of ≥ {MIN_FIT_STATES} states. {}.",
+        counts.join("; ")
     );
     let cols = if panels.len() >= 2 { 2 } else { 1 };
     Some(Spec::new(name, title, caption, panels).cols(cols))
@@ -2364,6 +2358,13 @@ fn legend_obstacles(drawn: &[Drawn<'_>], p: &Panel) -> Vec<Pt> {
     let mut pts: Vec<Pt> = Vec::new();
     for d in drawn {
         pts.extend(d.pts.iter().copied());
+        // Error bars, sampled along their length.
+        for (&(x, _), e) in d.pts.iter().zip(&d.err) {
+            if let Some((lo, hi)) = *e {
+                let lo = if lo.is_finite() { lo } else { hi };
+                pts.extend((0..=4).map(|k| (x, lo + (hi - lo) * f64::from(k) / 4.0)));
+            }
+        }
         if matches!(
             d.s.style,
             Style::Line { .. } | Style::Dashed { .. } | Style::LinePoints { .. }
