@@ -175,6 +175,8 @@ fn ensemble(runs: &[Loaded]) -> Value {
         // Isostatic-family coefficients of every trajectory (A, B of the onset family).
         let mut a_iso = Vec::new();
         let mut b_iso = Vec::new();
+        let mut p0_iso = Vec::new();
+        let mut g0_iso = Vec::new();
         for r in members {
             let t = &r.analysis.trajectory;
             if let Some(f) = r
@@ -187,6 +189,10 @@ fn ensemble(runs: &[Loaded]) -> Value {
                 let g: Vec<f64> = f.states.iter().map(|&k| t.states[k].g).collect();
                 if let Some(fit) = fit_family(&p, &g, key.alpha()) {
                     a_iso.push(fit.a);
+                    if let Some(sc) = scales(fit.a, fit.b, key.alpha()) {
+                        p0_iso.push(sc.p0);
+                        g0_iso.push(sc.g0);
+                    }
                     b_iso.push(fit.b);
                 }
             }
@@ -207,6 +213,8 @@ fn ensemble(runs: &[Loaded]) -> Value {
             "p_minus_log10": ms(&p_minus.iter().map(|x| x.log10()).collect::<Vec<_>>()),
             "isostatic_a": ms(&a_iso),
             "isostatic_b": ms(&b_iso),
+            "isostatic_p0": ms(&p0_iso),
+            "isostatic_g0": ms(&g0_iso),
             "pnorm": pnorm.as_ref().map_or(Value::Null, |f| json!({
                 "g_c": num(f.g_c), "p_c": num(f.p_c), "a": num(f.a), "b": num(f.b), "p": num(f.p),
                 "sigma": f.sigma.iter().map(|&s| num(s)).collect::<Vec<_>>(), "rms_log_residual": num(f.rms_log_residual),
@@ -245,7 +253,7 @@ fn ensemble(runs: &[Loaded]) -> Value {
             })
         };
         scaling.push(json!({"dim": dim, "alpha": am as f64 / 1000.0,
-            "a_vs_n": law("isostatic_a", "mean"), "b_vs_n": law("isostatic_b", "mean"),
+            "a_vs_n": law("isostatic_a", "mean"), "b_vs_n": law("isostatic_b", "mean"), "p0_vs_n": law("isostatic_p0", "mean"), "g0_vs_n": law("isostatic_g0", "mean"),
             "p_c_vs_n": law("pnorm", "p_c"), "g_c_vs_n": law("pnorm", "g_c")}));
     }
     let mixed = groups.len() > 1;
