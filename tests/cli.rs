@@ -1758,7 +1758,12 @@ fn table_of(stdout: &str) -> Vec<&str> {
     let mut lines: Vec<&str> = stdout.lines().collect();
     let last = lines.pop().expect("a table");
     assert!(last.starts_with("recording: "), "{stdout}");
-    let summary = lines.last_mut().expect("a summary line");
+    // The counts line ends with the wall time; the analysis line after it
+    // (families, changes) is deterministic.
+    let summary = lines
+        .iter_mut()
+        .find(|l| l.contains(" FIRE iterations, "))
+        .expect("a summary line");
     let (counts, secs) = summary.rsplit_once(", ").expect("`, <secs> s`");
     assert!(secs.ends_with(" s"), "{summary}");
     *summary = counts;
