@@ -15,3 +15,4 @@ pub mod packing_file;
 pub mod protocol;
 pub mod record;
 pub mod space;
+pub mod study;

@@ -11,6 +11,7 @@ mod moduli_cmd;
 mod paths;
 mod progress;
 mod run_cmd;
+mod study_cmd;
 mod table;
 mod view_cmd;
 
@@ -39,6 +40,8 @@ enum Command {
     View(view_cmd::ViewArgs),
     /// Summarize a recording: topics, counts, completeness, damage.
     Inspect(inspect_cmd::InspectArgs),
+    /// Run every trajectory of a study file, in parallel, resumable, shardable (Slurm arrays).
+    Study(study_cmd::StudyArgs),
 }
 
 /// An error with the exit code it maps to.
@@ -121,6 +124,7 @@ fn main() -> ExitCode {
         Command::Moduli(args) => moduli_cmd::run(args),
         Command::View(args) => view_cmd::run(args),
         Command::Inspect(args) => inspect_cmd::run(args),
+        Command::Study(args) => study_cmd::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,349 @@
+//! `jamrec study STUDY.toml`: every trajectory of a study, in parallel,
+//! resumable, shardable over a Slurm job array.
+//!
+//! State lives in the recordings themselves: a trajectory is done when its
+//! `<run-id>.mcap` reads back complete (checked, not trusted from the
+//! manifest); a `<run-id>.mcap.partial` left by an interruption (Ctrl-C, a
+//! killed job) is resumed from its last complete state; anything else starts
+//! afresh. `manifest.json` in the output directory lists the finished ones
+//! (rewritten atomically after each) for people and scripts.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+use clap::Args;
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+use jamrec::protocol::{RunParams, resume_point, resume_trajectory, run_trajectory};
+use jamrec::record::{FanOut, McapOptions, McapSink, Message, RecordError, Sink, read_recording};
+use jamrec::study::{Job, Shard, StudySpec};
+
+use crate::Failure;
+
+/// Flags of `jamrec study`.
+#[derive(Debug, Args)]
+pub struct StudyArgs {
+    /// The study file (TOML: name, out, seed, [[group]] dim/sizes/alphas/trajectories; see examples/)
+    study: PathBuf,
+    /// Run only shard K of N (0 <= K < N) [default: from SLURM_ARRAY_TASK_ID - SLURM_ARRAY_TASK_MIN
+    /// and SLURM_ARRAY_TASK_COUNT when set, else everything]
+    #[arg(long, value_name = "K/N")]
+    shard: Option<String>,
+    /// Trajectories run at once [default: the number of cores]
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Print the trajectories, what is done, and the estimated cost; run nothing
+    #[arg(long)]
+    plan: bool,
+    /// Read every recording of the study and report missing, partial and damaged ones
+    #[arg(long)]
+    verify: bool,
+    /// No progress display
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+/// What a recording on disk says about its trajectory.
+#[derive(Debug, PartialEq)]
+enum Status {
+    Done,
+    Partial,
+    Missing,
+    Damaged(String),
+}
+
+fn status(job: &Job) -> Status {
+    if job.path.exists() {
+        return match read_recording(&job.path) {
+            Ok(r) if r.is_complete() => Status::Done,
+            Ok(r) => Status::Damaged(r.damage.unwrap_or_else(|| "no run end".into())),
+            Err(e) => Status::Damaged(e.to_string()),
+        };
+    }
+    if partial(job).exists() {
+        Status::Partial
+    } else {
+        Status::Missing
+    }
+}
+
+fn partial(job: &Job) -> PathBuf {
+    let mut name = job
+        .path
+        .file_name()
+        .map(|n| n.to_os_string())
+        .unwrap_or_default();
+    name.push(".partial");
+    job.path.with_file_name(name)
+}
+
+fn shard_from(args: &StudyArgs) -> Result<Option<Shard>, Failure> {
+    if let Some(s) = &args.shard {
+        return Shard::parse(s)
+            .map(Some)
+            .map_err(|e| Failure::input(anyhow::anyhow!(e)));
+    }
+    let var = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<usize>().ok());
+    match (var("SLURM_ARRAY_TASK_ID"), var("SLURM_ARRAY_TASK_COUNT")) {
+        (Some(id), Some(count)) => {
+            let k = id.saturating_sub(var("SLURM_ARRAY_TASK_MIN").unwrap_or(0));
+            Shard::parse(&format!("{k}/{count}"))
+                .map(Some)
+                .map_err(|e| Failure::input(anyhow::anyhow!("from SLURM_ARRAY_*: {e}")))
+        }
+        _ => Ok(None),
+    }
+}
+
+/// Cost model of one trajectory on this machine, from the measurements in
+/// the README: the default ladder (5 decades, 10 per decade), 2D, alpha = 2:
+/// N = 32 takes 8 s and N = 128 72 s, so t ~ 8 s (N/32)^1.6, scaled by the
+/// number of targets. alpha > 2 gets a factor 2 and 3D none: those are
+/// guesses until measured, and the plan labels every row `model`. Finished
+/// recordings in the study directory replace the model by their own mean
+/// wall time per (d, N, alpha) (`measured`).
+fn model_secs(p: &RunParams) -> f64 {
+    let decades = (p.protocol.pressure_max / p.protocol.pressure_min).log10() / 5.0;
+    let alpha = if p.alpha > 2.0 { 2.0 } else { 1.0 };
+    8.0 * (p.n as f64 / 32.0).powf(1.6) * decades * alpha * f64::from(p.protocol.per_decade) / 10.0
+}
+
+fn plan(jobs: &[Job], shard: Option<Shard>) -> String {
+    let mut groups: BTreeMap<(usize, usize, i64), (usize, usize, f64, Vec<f64>)> = BTreeMap::new();
+    for j in jobs {
+        let key = (
+            j.params.dim,
+            j.params.n,
+            (j.params.alpha * 1000.0).round() as i64,
+        );
+        let e = groups.entry(key).or_insert((0, 0, 0.0, Vec::new()));
+        e.0 += 1;
+        if status(j) == Status::Done {
+            e.1 += 1;
+            if let Ok(r) = read_recording(&j.path) {
+                if let Some(Message::End(end)) = r.messages.last() {
+                    if end.wall_secs > 0.0 {
+                        e.3.push(end.wall_secs);
+                    }
+                }
+            }
+        }
+        e.2 = model_secs(&j.params);
+    }
+    let mut o = String::from(
+        "| d | N | alpha | trajectories | done | est. s per trajectory | source | est. core-hours left |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    let mut total = 0.0;
+    for ((d, n, am), (count, done, model, measured)) in &groups {
+        let (per, src) = if measured.is_empty() {
+            (*model, "model")
+        } else {
+            (
+                measured.iter().sum::<f64>() / measured.len() as f64,
+                "measured",
+            )
+        };
+        let left = (count - done) as f64 * per / 3600.0;
+        total += left;
+        o.push_str(&format!(
+            "| {d} | {n} | {} | {count} | {done} | {per:.0} | {src} | {left:.2} |\n",
+            *am as f64 / 1000.0
+        ));
+    }
+    o.push_str(&format!(
+        "total: {} trajectories, {:.2} core-hours left",
+        jobs.len(),
+        total
+    ));
+    if let Some(s) = shard {
+        o.push_str(&format!(
+            "; shard {}/{} holds {}",
+            s.index,
+            s.count,
+            jobs.iter().filter(|j| s.contains(j.order)).count()
+        ));
+    }
+    o.push('\n');
+    o
+}
+
+/// Shows one running trajectory's accepted targets.
+struct JobBar(ProgressBar);
+
+impl Sink for JobBar {
+    fn emit(&mut self, m: &Message) -> Result<(), RecordError> {
+        if let Message::State(s) = m {
+            self.0.set_position(u64::from(s.target_index) + 1);
+        }
+        Ok(())
+    }
+}
+
+fn run_job(job: &Job, bar: ProgressBar) -> Result<(), anyhow::Error> {
+    let p = &job.params;
+    let resume = match status(job) {
+        Status::Done => return Ok(()),
+        Status::Partial => {
+            let rec = read_recording(&partial(job))?;
+            let point = match p.dim {
+                2 => resume_point::<2>(&rec.messages, p, None).map(|_| ()),
+                _ => resume_point::<3>(&rec.messages, p, None).map(|_| ()),
+            };
+            // A crash record without a complete state holds nothing to keep.
+            point.is_ok().then_some(rec.messages)
+        }
+        Status::Damaged(why) => anyhow::bail!(
+            "{} is damaged ({why}); move it away to rerun it",
+            job.path.display()
+        ),
+        Status::Missing => None,
+    };
+    let sink = McapSink::create(&job.path, true, McapOptions::default())?;
+    let mut sinks = FanOut::new().with(sink).with(JobBar(bar));
+    match (resume, p.dim) {
+        (None, 2) => run_trajectory::<2>(p, &mut sinks).map(|_| ())?,
+        (None, _) => run_trajectory::<3>(p, &mut sinks).map(|_| ())?,
+        (Some(m), 2) => {
+            resume_trajectory::<2>(p, &mut sinks, resume_point::<2>(&m, p, None)?).map(|_| ())?
+        }
+        (Some(m), _) => {
+            resume_trajectory::<3>(p, &mut sinks, resume_point::<3>(&m, p, None)?).map(|_| ())?
+        }
+    }
+    sinks.finish()?;
+    Ok(())
+}
+
+/// Rewrites `manifest.json` (atomically) from the recordings that are done.
+fn write_manifest(out: &Path, jobs: &[Job]) -> std::io::Result<()> {
+    let done: BTreeMap<String, serde_json::Value> = jobs
+        .iter()
+        .filter(|j| j.path.exists())
+        .map(|j| {
+            let bytes = std::fs::metadata(&j.path).map(|m| m.len()).unwrap_or(0);
+            (j.params.run_id(), serde_json::json!({"path": j.path.file_name().map(|n| n.to_string_lossy().to_string()), "bytes": bytes,
+                "dim": j.params.dim, "n": j.params.n, "alpha": j.params.alpha, "seed": j.params.seed, "index": j.index}))
+        })
+        .collect();
+    let tmp = out.join("manifest.json.tmp");
+    std::fs::write(
+        &tmp,
+        serde_json::to_string_pretty(&done).unwrap_or_default(),
+    )?;
+    std::fs::rename(tmp, out.join("manifest.json"))
+}
+
+pub fn run(args: StudyArgs) -> Result<(), Failure> {
+    let (spec, out) = StudySpec::load(&args.study).map_err(Failure::input)?;
+    let jobs = spec
+        .jobs(&out)
+        .map_err(|e| Failure::input(anyhow::anyhow!(e)))?;
+    let shard = shard_from(&args)?;
+    if args.plan {
+        return crate::print_out(&plan(&jobs, shard));
+    }
+    if args.verify {
+        let mut o = String::new();
+        let mut bad = 0;
+        for j in &jobs {
+            let s = status(j);
+            if let Status::Damaged(why) = &s {
+                bad += 1;
+                o.push_str(&format!("damaged  {}: {why}\n", j.path.display()));
+            } else if s != Status::Done {
+                o.push_str(&format!(
+                    "{:<8} {}\n",
+                    format!("{s:?}").to_lowercase(),
+                    j.params.run_id()
+                ));
+            }
+        }
+        let done = jobs.iter().filter(|j| status(j) == Status::Done).count();
+        o.push_str(&format!(
+            "{done} of {} trajectories complete, {bad} damaged\n",
+            jobs.len()
+        ));
+        crate::print_out(&o)?;
+        return if bad > 0 {
+            Err(Failure::run(anyhow::anyhow!("{bad} damaged recordings")))
+        } else {
+            Ok(())
+        };
+    }
+    std::fs::create_dir_all(&out)
+        .map_err(|e| Failure::input(anyhow::anyhow!("cannot create {}: {e}", out.display())))?;
+    let mine: Vec<&Job> = jobs
+        .iter()
+        .filter(|j| shard.is_none_or(|s| s.contains(j.order)))
+        .collect();
+    let threads = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| Failure::run(anyhow::anyhow!("cannot start {threads} workers: {e}")))?;
+    let multi = if args.quiet {
+        MultiProgress::with_draw_target(indicatif::ProgressDrawTarget::hidden())
+    } else {
+        MultiProgress::new()
+    };
+    let overall = multi.add(ProgressBar::new(mine.len() as u64));
+    overall.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} trajectories ({eta} left)",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    let failures: Mutex<Vec<String>> = Mutex::new(Vec::new());
+    let manifest = Mutex::new(());
+    pool.install(|| {
+        use rayon::prelude::*;
+        mine.par_iter().for_each(|job| {
+            let bar = multi.add(ProgressBar::new(job.params.protocol.targets().len() as u64));
+            bar.set_style(
+                ProgressStyle::with_template("  {msg:28} [{bar:20}] {pos}/{len} states")
+                    .unwrap_or_else(|_| ProgressStyle::default_bar())
+                    .progress_chars("=> "),
+            );
+            bar.set_message(job.params.run_id());
+            if let Err(e) = run_job(job, bar.clone()) {
+                failures
+                    .lock()
+                    .map(|mut f| f.push(format!("{}: {e:#}", job.params.run_id())))
+                    .ok();
+            }
+            bar.finish_and_clear();
+            overall.inc(1);
+            if let Ok(_g) = manifest.lock() {
+                let _ = write_manifest(&out, &jobs);
+            }
+        });
+    });
+    overall.finish_and_clear();
+    let failures = failures.into_inner().unwrap_or_default();
+    let done = mine.iter().filter(|j| status(j) == Status::Done).count();
+    crate::print_out(&format!(
+        "study {}: {done} of {} trajectories complete in {}{}\n",
+        spec.name,
+        mine.len(),
+        out.display(),
+        shard.map_or(String::new(), |s| format!(
+            " (shard {}/{})",
+            s.index, s.count
+        ))
+    ))?;
+    if failures.is_empty() {
+        Ok(())
+    } else {
+        for f in &failures {
+            eprintln!("failed: {f}");
+        }
+        Err(Failure::run(anyhow::anyhow!(
+            "{} trajectories failed",
+            failures.len()
+        )))
+    }
+}

@@ -1,0 +1,283 @@
+//! The study file and its expansion into trajectories.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::protocol::{ProtocolParams, RunParams};
+
+/// Why a study file is unusable.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum StudyError {
+    /// The file cannot be read.
+    #[error("cannot read study file {}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The TOML is malformed or has unknown keys.
+    #[error("malformed study file {}: {message}", path.display())]
+    Toml {
+        /// The file.
+        path: PathBuf,
+        /// The parser's message (one line).
+        message: String,
+    },
+    /// A value is out of range.
+    #[error("invalid study {}: {reason}", path.display())]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+/// One group of trajectories: a dimension, sizes, exponents and a count.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct GroupSpec {
+    /// 2 or 3.
+    pub dim: usize,
+    /// Particle numbers.
+    pub sizes: Vec<usize>,
+    /// Exponents alpha.
+    pub alphas: Vec<f64>,
+    /// Initial conditions per `(N, alpha)`.
+    pub trajectories: usize,
+}
+
+/// A study file.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct StudySpec {
+    /// Name (used in messages).
+    pub name: String,
+    /// Output directory, relative to the study file's directory unless absolute.
+    pub out: PathBuf,
+    /// Study seed.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// Lowest target pressure for alpha = 2 (default 1e-7).
+    pub p_min: Option<f64>,
+    /// Lowest target pressure for alpha > 2 (default 1e-10).
+    pub p_min_above_2: Option<f64>,
+    /// Highest target pressure (default 1e-2).
+    pub p_max: Option<f64>,
+    /// Targets per decade (default 10).
+    pub per_decade: Option<u32>,
+    /// Numerical G at every state (default false).
+    #[serde(default)]
+    pub numeric_g: bool,
+    /// The groups.
+    pub group: Vec<GroupSpec>,
+}
+
+fn default_seed() -> u64 {
+    1
+}
+
+/// One trajectory of a study.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Job {
+    /// Position in the study's deterministic order (biggest first).
+    pub order: usize,
+    /// Index of the initial condition within its `(d, N)`.
+    pub index: usize,
+    /// Its parameters.
+    pub params: RunParams,
+    /// Where its recording goes.
+    pub path: PathBuf,
+}
+
+/// A shard `K/N` of a job array: jobs with `order % N == K`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shard {
+    /// 0-based shard index.
+    pub index: usize,
+    /// Number of shards.
+    pub count: usize,
+}
+
+impl Shard {
+    /// Parses `K/N` (0 <= K < N).
+    pub fn parse(s: &str) -> Result<Self, String> {
+        let (k, n) = s
+            .split_once('/')
+            .ok_or_else(|| format!("shard {s:?} is not of the form K/N"))?;
+        let index: usize = k
+            .trim()
+            .parse()
+            .map_err(|_| format!("shard index {k:?} is not a number"))?;
+        let count: usize = n
+            .trim()
+            .parse()
+            .map_err(|_| format!("shard count {n:?} is not a number"))?;
+        if count == 0 || index >= count {
+            return Err(format!("shard {index}/{count}: need 0 <= K < N"));
+        }
+        Ok(Self { index, count })
+    }
+
+    /// Whether job number `order` belongs to this shard.
+    #[must_use]
+    pub fn contains(&self, order: usize) -> bool {
+        order % self.count == self.index
+    }
+}
+
+/// The seed of initial condition `index` of `(dim, n)` in a study: SplitMix64
+/// mixing of the tuple, so seeds are well spread and independent of alpha.
+#[must_use]
+pub fn derive_seed(study_seed: u64, dim: usize, n: usize, index: usize) -> u64 {
+    let mix = |mut z: u64| {
+        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    };
+    let mut h = mix(study_seed);
+    for v in [dim as u64, n as u64, index as u64] {
+        h = mix(h ^ v);
+    }
+    // Keep seeds below 2^53 so they print and parse exactly everywhere.
+    h >> 11
+}
+
+impl StudySpec {
+    /// Reads and validates a study file.
+    pub fn load(path: &Path) -> Result<(Self, PathBuf), StudyError> {
+        let text = std::fs::read_to_string(path).map_err(|source| StudyError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        let spec: Self = toml::from_str(&text).map_err(|e| StudyError::Toml {
+            path: path.to_owned(),
+            message: e.message().trim().replace('\n', " "),
+        })?;
+        let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        let out = if spec.out.is_absolute() {
+            spec.out.clone()
+        } else {
+            base.join(&spec.out)
+        };
+        spec.jobs(&out).map_err(|reason| StudyError::Invalid {
+            path: path.to_owned(),
+            reason,
+        })?;
+        Ok((spec, out))
+    }
+
+    /// Expands the study into its trajectories, biggest first (N descending,
+    /// then dimension, alpha, index), each validated.
+    pub fn jobs(&self, out: &Path) -> Result<Vec<Job>, String> {
+        if self.group.is_empty() {
+            return Err("no [[group]]".into());
+        }
+        let mut jobs = Vec::new();
+        for g in &self.group {
+            if g.sizes.is_empty() || g.alphas.is_empty() || g.trajectories == 0 {
+                return Err(format!(
+                    "group dim = {}: sizes, alphas and trajectories must be non-empty",
+                    g.dim
+                ));
+            }
+            for &n in &g.sizes {
+                for &alpha in &g.alphas {
+                    for index in 0..g.trajectories {
+                        let seed = derive_seed(self.seed, g.dim, n, index);
+                        let mut params = RunParams::new(g.dim, n, alpha, seed);
+                        let mut p = ProtocolParams::for_alpha(alpha);
+                        if alpha > 2.0 {
+                            if let Some(v) = self.p_min_above_2 {
+                                p.pressure_min = v;
+                            }
+                        } else if let Some(v) = self.p_min {
+                            p.pressure_min = v;
+                        }
+                        if let Some(v) = self.p_max {
+                            p.pressure_max = v;
+                        }
+                        if let Some(v) = self.per_decade {
+                            p.per_decade = v;
+                        }
+                        p.numeric_g = self.numeric_g;
+                        params.protocol = p;
+                        params.command_line = format!("jamrec study ({} #{index})", self.name);
+                        params
+                            .validate()
+                            .map_err(|e| format!("dim {} N {n} alpha {alpha}: {e}", g.dim))?;
+                        let path = out.join(format!("{}.mcap", params.run_id()));
+                        jobs.push(Job {
+                            order: 0,
+                            index,
+                            params,
+                            path,
+                        });
+                    }
+                }
+            }
+        }
+        jobs.sort_by_key(|j| {
+            (
+                std::cmp::Reverse(j.params.n),
+                j.params.dim,
+                (j.params.alpha * 1000.0) as i64,
+                j.index,
+            )
+        });
+        for (k, j) in jobs.iter_mut().enumerate() {
+            j.order = k;
+        }
+        let mut ids: Vec<&str> = jobs.iter().map(|j| j.path.to_str().unwrap_or("")).collect();
+        ids.sort_unstable();
+        if ids.windows(2).any(|w| w[0] == w[1]) {
+            return Err(
+                "two trajectories map to the same recording (repeated sizes or alphas?)".into(),
+            );
+        }
+        Ok(jobs)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn seeds_are_deterministic_spread_and_independent_of_alpha() {
+        let a = derive_seed(1, 2, 32, 0);
+        assert_eq!(a, derive_seed(1, 2, 32, 0));
+        assert_ne!(a, derive_seed(1, 2, 32, 1));
+        assert_ne!(a, derive_seed(2, 2, 32, 0));
+        assert_ne!(a, derive_seed(1, 3, 32, 0));
+        assert!(a < 1 << 53);
+        let spec: StudySpec = toml::from_str(
+            "name = 't'\nout = 'o'\n[[group]]\ndim = 2\nsizes = [16, 32]\nalphas = [2.0, 2.5]\ntrajectories = 2\n",
+        )
+        .expect("toml");
+        let jobs = spec.jobs(Path::new("o")).expect("jobs");
+        assert_eq!(jobs.len(), 8);
+        assert_eq!(jobs[0].params.n, 32, "biggest first");
+        let s2: Vec<u64> = jobs
+            .iter()
+            .filter(|j| j.params.alpha == 2.0)
+            .map(|j| j.params.seed)
+            .collect();
+        let s25: Vec<u64> = jobs
+            .iter()
+            .filter(|j| j.params.alpha == 2.5)
+            .map(|j| j.params.seed)
+            .collect();
+        assert_eq!(
+            s2, s25,
+            "alpha > 2 shares the initial conditions of alpha = 2"
+        );
+        let shard = Shard::parse("1/3").expect("shard");
+        assert_eq!(jobs.iter().filter(|j| shard.contains(j.order)).count(), 3);
+        assert!(Shard::parse("3/3").is_err() && Shard::parse("x").is_err());
+    }
+}

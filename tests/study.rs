@@ -1,0 +1,224 @@
+//! `jamrec study`: a small study run to completion, interrupted and resumed
+//! without redoing finished work, sharded into disjoint files whose union
+//! equals the single-machine run, verified, planned; bad study files.
+
+use std::path::Path;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use jamrec::record::{Message, read_recording};
+
+const JAMREC: &str = env!("CARGO_BIN_EXE_jamrec");
+
+const STUDY: &str = r#"
+name = "test"
+out = "runs"
+seed = 7
+p_min = 1e-6
+p_min_above_2 = 1e-9
+p_max = 1e-3
+per_decade = 2
+
+[[group]]
+dim = 2
+sizes = [16]
+alphas = [2.0, 2.5]
+trajectories = 3
+"#;
+
+fn study(dir: &Path, args: &[&str]) -> std::process::Output {
+    Command::new(JAMREC)
+        .arg("study")
+        .arg("study.toml")
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("spawn")
+}
+
+/// The recordings of a directory: file name -> messages without wall-clock fields.
+fn payloads(dir: &Path) -> Vec<(String, Vec<Message>)> {
+    let mut v: Vec<(String, Vec<Message>)> = std::fs::read_dir(dir)
+        .expect("dir")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .map(|p| {
+            let rec = read_recording(&p).expect("read");
+            assert!(rec.is_complete(), "{}", p.display());
+            let msgs = rec
+                .messages
+                .into_iter()
+                .map(|m| match m {
+                    Message::Header(mut h) => {
+                        h.wall_start_unix_ms = 0;
+                        Message::Header(h)
+                    }
+                    Message::End(mut e) => {
+                        e.wall_secs = 0.0;
+                        e.wall_secs_minimize = 0.0;
+                        e.wall_secs_moduli = 0.0;
+                        e.wall_secs_brackets = 0.0;
+                        Message::End(e)
+                    }
+                    other => other,
+                })
+                .collect();
+            (
+                p.file_name().expect("name").to_string_lossy().to_string(),
+                msgs,
+            )
+        })
+        .collect();
+    v.sort_by(|a, b| a.0.cmp(&b.0));
+    v
+}
+
+#[test]
+fn a_study_completes_resumes_after_interruption_and_shards_into_the_same_files() {
+    // Single machine, uninterrupted.
+    let a = tempfile::tempdir().expect("tempdir");
+    std::fs::write(a.path().join("study.toml"), STUDY).expect("write");
+    let o = study(a.path(), &["--quiet", "--jobs", "2"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let full = payloads(&a.path().join("runs"));
+    assert_eq!(full.len(), 6);
+    assert!(a.path().join("runs/manifest.json").exists());
+    let v = study(a.path(), &["--verify"]);
+    assert!(String::from_utf8_lossy(&v.stdout).contains("6 of 6 trajectories complete, 0 damaged"));
+    // alpha = 2.5 trajectories share the seeds (initial conditions) of alpha = 2.
+    let seeds = |a: &str| -> Vec<String> {
+        full.iter()
+            .filter(|(n, _)| n.contains(a))
+            .map(|(n, _)| n.rsplit_once("-s").expect("seed").1.to_string())
+            .collect()
+    };
+    assert_eq!(seeds("a2000"), seeds("a2500"));
+
+    // Interrupted: killed once the first trajectory is finished, then run again.
+    let b = tempfile::tempdir().expect("tempdir");
+    std::fs::write(b.path().join("study.toml"), STUDY).expect("write");
+    let mut child = Command::new(JAMREC)
+        .args(["study", "study.toml", "--quiet", "--jobs", "2"])
+        .current_dir(b.path())
+        .spawn()
+        .expect("spawn");
+    let t0 = Instant::now();
+    let runs = b.path().join("runs");
+    let finished = || -> Vec<std::path::PathBuf> {
+        std::fs::read_dir(&runs)
+            .map(|d| {
+                d.filter_map(|e| e.ok().map(|e| e.path()))
+                    .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
+    while finished().is_empty() && t0.elapsed() < Duration::from_secs(120) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().expect("kill");
+    let _ = child.wait();
+    let done_before: Vec<(std::path::PathBuf, std::time::SystemTime)> = finished()
+        .into_iter()
+        .map(|p| {
+            let t = std::fs::metadata(&p)
+                .and_then(|m| m.modified())
+                .expect("mtime");
+            (p, t)
+        })
+        .collect();
+    assert!(
+        !done_before.is_empty() && done_before.len() < 6,
+        "interrupted mid-study: {} done",
+        done_before.len()
+    );
+    let o = study(b.path(), &["--quiet", "--jobs", "2"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for (p, t) in &done_before {
+        let now = std::fs::metadata(p)
+            .and_then(|m| m.modified())
+            .expect("mtime");
+        assert_eq!(&now, t, "{} was not redone", p.display());
+    }
+    assert_eq!(
+        payloads(&runs),
+        full,
+        "resumed study == uninterrupted study"
+    );
+    assert!(
+        !std::fs::read_dir(&runs).expect("dir").any(|e| e
+            .expect("e")
+            .path()
+            .to_string_lossy()
+            .ends_with(".partial"))
+    );
+
+    // Sharded into three job-array tasks (one through SLURM_* variables).
+    let c = tempfile::tempdir().expect("tempdir");
+    std::fs::write(c.path().join("study.toml"), STUDY).expect("write");
+    for k in 0..2 {
+        let o = study(c.path(), &["--quiet", "--shard", &format!("{k}/3")]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    assert!(payloads(&c.path().join("runs")).len() < 6);
+    let o = Command::new(JAMREC)
+        .args(["study", "study.toml", "--quiet"])
+        .env("SLURM_ARRAY_TASK_ID", "12")
+        .env("SLURM_ARRAY_TASK_MIN", "10")
+        .env("SLURM_ARRAY_TASK_COUNT", "3")
+        .current_dir(c.path())
+        .output()
+        .expect("spawn");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("(shard 2/3)"));
+    assert_eq!(
+        payloads(&c.path().join("runs")),
+        full,
+        "union of shards == single machine"
+    );
+}
+
+#[test]
+fn bad_study_files_exit_2_and_plan_prints_the_cost() {
+    let d = tempfile::tempdir().expect("tempdir");
+    let cases = [
+        ("name = 'x'\nout = 'o'\n", "group"),
+        (
+            "name = 'x'\nout = 'o'\nbogus = 1\n[[group]]\ndim = 2\nsizes = [16]\nalphas = [2.0]\ntrajectories = 1\n",
+            "bogus",
+        ),
+        (
+            "name = 'x'\nout = 'o'\n[[group]]\ndim = 4\nsizes = [16]\nalphas = [2.0]\ntrajectories = 1\n",
+            "dim",
+        ),
+        (
+            "name = 'x'\nout = 'o'\n[[group]]\ndim = 2\nsizes = [15]\nalphas = [2.0]\ntrajectories = 1\n",
+            "even",
+        ),
+        (
+            "name = 'x'\nout = 'o'\n[[group]]\ndim = 2\nsizes = [16]\nalphas = [1.0]\ntrajectories = 1\n",
+            "alpha",
+        ),
+        ("not toml [", "malformed"),
+    ];
+    for (text, needle) in cases {
+        std::fs::write(d.path().join("study.toml"), text).expect("write");
+        let o = study(d.path(), &[]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{text}: {err}");
+        assert!(
+            err.starts_with("error: ") && err.lines().count() == 1 && err.contains(needle),
+            "{err}"
+        );
+        assert!(!d.path().join("o").exists(), "nothing written");
+    }
+    std::fs::write(d.path().join("study.toml"), STUDY).expect("write");
+    let o = study(d.path(), &["--shard", "3/3"]);
+    assert_eq!(o.status.code(), Some(2));
+    let o = study(d.path(), &["--plan"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success() && out.contains("total: 6 trajectories"),
+        "{out}"
+    );
+}
