@@ -7,7 +7,9 @@
 #    mcap-protobuf-support, rerun-sdk 0.36.3, pyarrow, polars, duckdb);
 # 3. the viewer screenshot (tests/viewer/screenshot.sh: rerun --serve-web and
 #    headless Chromium, installed with apt-get if missing);
-# 4. the default run, end to end.
+# 4. a study as a Slurm job array on a single-node cluster started here
+#    (scripts/slurm-test.sh: slurm-wlm and munge from apt-get if missing);
+# 5. the default run, end to end.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/jamrec-target}"
@@ -15,6 +17,7 @@ cargo build --release --locked --all-targets
 cargo test --release --locked -- --test-threads="${JAMREC_TEST_THREADS:-2}"
 scripts/python-tests.sh
 tests/viewer/screenshot.sh
+scripts/slurm-test.sh
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 "$CARGO_TARGET_DIR/release/jamrec" run --out "$out" --quiet
