@@ -204,3 +204,61 @@ fn same_seed_gives_identical_messages_and_another_seed_does_not() {
     p.seed = 6;
     assert_ne!(a, run::<2>(&p));
 }
+
+/// The fast protocol (regula falsi steps) against the reference protocol
+/// (halving) on an ensemble: the same accepted contact networks, P in the
+/// window, the same contact changes (networks on both sides of each bracket),
+/// in fewer minimizations. The measured ratio is printed.
+#[test]
+fn the_secant_protocol_reaches_the_same_states_and_changes_in_fewer_steps() {
+    let mut steps = [0u64; 2];
+    for seed in 0..4u64 {
+        let mut runs = Vec::new();
+        for secant in [false, true] {
+            let mut p = RunParams::new(2, 16, 2.0, seed);
+            p.protocol.pressure_min = 1e-6;
+            p.protocol.pressure_max = 1e-2;
+            p.protocol.per_decade = 3;
+            p.protocol.secant_steps = secant;
+            p.no_timings = true;
+            let msgs = run::<2>(&p);
+            steps[usize::from(secant)] += msgs
+                .iter()
+                .filter(|m| matches!(m, Message::Step(_)))
+                .count() as u64;
+            for s in states(&msgs) {
+                assert!(
+                    s.window_missed
+                        || (s.pressure > s.pressure_target
+                            && s.pressure < (1.0 + 1e-7) * s.pressure_target)
+                );
+            }
+            let nets: Vec<(Vec<u32>, Vec<u32>)> = states(&msgs)
+                .iter()
+                .map(|s| (s.contact_i.clone(), s.contact_j.clone()))
+                .collect();
+            let changes: Vec<(Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>)> = msgs
+                .iter()
+                .filter_map(|m| match m {
+                    Message::Change(c) => Some((
+                        c.added_i.clone(),
+                        c.added_j.clone(),
+                        c.removed_i.clone(),
+                        c.removed_j.clone(),
+                    )),
+                    _ => None,
+                })
+                .collect();
+            runs.push((nets, changes));
+        }
+        assert_eq!(runs[0].0, runs[1].0, "seed {seed}: accepted networks");
+        assert_eq!(runs[0].1, runs[1].1, "seed {seed}: contact changes");
+    }
+    println!(
+        "compression steps: reference {} , secant {}, ratio {:.2}",
+        steps[0],
+        steps[1],
+        steps[0] as f64 / steps[1] as f64
+    );
+    assert!(steps[1] < steps[0]);
+}

@@ -69,6 +69,8 @@ pub fn reach_target<const D: usize>(
     let mut below = from.clone();
     let mut dphi = aim.dphi;
     let mut last_overshoot = None;
+    let secant = ctx.params.protocol.secant_steps;
+    let mut expanding = false;
     for _ in 0..ctx.params.protocol.max_steps_per_target {
         let phi0 = below.phi();
         let phi = phi0 + dphi;
@@ -116,7 +118,26 @@ pub fn reach_target<const D: usize>(
                     step,
                 }));
             }
-            msg::StepOutcome::Below => below = trial,
+            msg::StepOutcome::Below => {
+                below = trial;
+                if secant {
+                    match last_overshoot {
+                        // The bracket still holds: interpolate inside it.
+                        Some(o) if o.0 > below.phi() => {
+                            dphi = regula_falsi(&below, o, aim.target, zeta)
+                        }
+                        // Compressed past the old overshoot and still below
+                        // (the instability is path dependent): forget it and
+                        // grow the step again until P overshoots anew.
+                        Some(_) => {
+                            last_overshoot = None;
+                            expanding = true;
+                        }
+                        None if expanding => dphi *= 2.0,
+                        None => {}
+                    }
+                }
+            }
             _ if finest => {
                 return Ok(Search::Jump {
                     below,
@@ -126,7 +147,12 @@ pub fn reach_target<const D: usize>(
             }
             _ => {
                 last_overshoot = Some((trial.phi(), p));
-                dphi *= 0.5;
+                expanding = false;
+                dphi = if secant {
+                    regula_falsi(&below, (trial.phi(), p), aim.target, zeta)
+                } else {
+                    dphi * 0.5
+                };
             }
         }
     }
@@ -134,6 +160,25 @@ pub fn reach_target<const D: usize>(
         target: aim.target,
         steps: ctx.params.protocol.max_steps_per_target,
     })
+}
+
+/// The secant (regula falsi) step of the fast protocol: from the last state
+/// below the target to the point of the bracket `[below, over]` where the
+/// linear interpolation of `P(phi)` meets the middle of the acceptance window,
+/// kept inside 5 % .. 95 % of the bracket so it shrinks every step (a bracket
+/// across a jump of `P` then still closes onto the jump).
+fn regula_falsi<const D: usize>(below: &Trial<D>, over: (f64, f64), target: f64, zeta: f64) -> f64 {
+    let (pb, phib) = (below.pressure(), below.phi());
+    let gap = over.0 - phib;
+    let aim = target * (1.0 + 0.5 * zeta);
+    let frac = if over.1 > pb {
+        (aim - pb) / (over.1 - pb)
+    } else {
+        0.5
+    };
+    // At floating-point resolution the next step is the finest one, which
+    // either lands in the window or reveals a jump of P (see the module docs).
+    (gap * frac.clamp(0.05, 0.95)).max(4.0 * f64::EPSILON * phib)
 }
 
 /// First step towards `target` from a state at `(phi, p)` given a slope

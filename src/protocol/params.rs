@@ -39,6 +39,10 @@ pub struct ProtocolParams {
     pub numeric_dgamma: f64,
     /// Compute the numerical G at every accepted state. Default false.
     pub numeric_g: bool,
+    /// The fast protocol: after the first overshoot, regula falsi steps inside
+    /// the bracket instead of halving `dphi` (same acceptance rule). Default
+    /// false: the reference protocol of PHYSICS.md 5.
+    pub secant_steps: bool,
 }
 
 impl ProtocolParams {
@@ -59,6 +63,7 @@ impl ProtocolParams {
             seed_pressure: 1e-7,
             numeric_dgamma: 1e-6,
             numeric_g: false,
+            secant_steps: false,
         }
     }
 

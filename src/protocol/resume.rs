@@ -71,6 +71,7 @@ pub fn params_from_header(h: &msg::RunHeader) -> Result<RunParams, ProtocolError
         },
         numeric_dgamma: h.numeric_dgamma,
         numeric_g: h.numeric_g,
+        secant_steps: h.secant_steps,
     };
     p.fire = FireParams {
         dt_start: f.dt_start,

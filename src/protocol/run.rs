@@ -171,6 +171,7 @@ fn run_inner<const D: usize>(
                 bracket_changes: p.bracket_changes,
                 max_changes_per_interval: p.max_changes_per_interval,
                 max_steps_per_target: p.max_steps_per_target,
+                secant_steps: p.secant_steps,
             }
             .into(),
         )?;

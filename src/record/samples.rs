@@ -123,6 +123,7 @@ pub(crate) fn all() -> Vec<Message> {
         bracket_changes: true,
         max_changes_per_interval: 64,
         max_steps_per_target: 20_000,
+        secant_steps: true,
     };
     let step = CompressionStep {
         step: 17,

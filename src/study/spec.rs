@@ -72,6 +72,9 @@ pub struct StudySpec {
     /// Numerical G at every state (default false).
     #[serde(default)]
     pub numeric_g: bool,
+    /// The fast protocol (regula falsi steps; default false).
+    #[serde(default)]
+    pub secant: bool,
     /// The groups.
     pub group: Vec<GroupSpec>,
 }
@@ -205,6 +208,7 @@ impl StudySpec {
                             p.per_decade = v;
                         }
                         p.numeric_g = self.numeric_g;
+                        p.secant_steps = self.secant;
                         params.protocol = p;
                         params.command_line = format!("jamrec study ({} #{index})", self.name);
                         params

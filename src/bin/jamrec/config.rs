@@ -26,6 +26,7 @@ pub struct RunConfig {
     pub seed_pressure: Option<f64>,
     pub bracket_width: Option<f64>,
     pub no_brackets: Option<bool>,
+    pub secant: Option<bool>,
     pub dphi_initial: Option<f64>,
     pub max_fire_iterations: Option<u64>,
     pub size_ratio: Option<f64>,

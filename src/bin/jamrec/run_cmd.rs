@@ -72,6 +72,10 @@ pub struct RunArgs {
     /// Do not bracket contact changes
     #[arg(long)]
     no_brackets: bool,
+    /// The fast protocol: regula falsi steps after the first overshoot instead
+    /// of halving dphi (same acceptance rule; see the README)
+    #[arg(long)]
+    secant: bool,
     /// First compression step in packing fraction from the dilute start [default: 0.01]
     #[arg(long)]
     dphi_initial: Option<f64>,
@@ -107,7 +111,7 @@ impl RunArgs {
     /// Flags that set physics; they cannot be combined with --resume-from.
     fn physics_flags(&self) -> Vec<&'static str> {
         let mut v = Vec::new();
-        let checks: [(&'static str, bool); 16] = [
+        let checks: [(&'static str, bool); 17] = [
             ("--dim", self.dim.is_some()),
             ("--n", self.n.is_some()),
             ("--alpha", self.alpha.is_some()),
@@ -121,6 +125,7 @@ impl RunArgs {
             ("--seed-pressure", self.seed_pressure.is_some()),
             ("--bracket-width", self.bracket_width.is_some()),
             ("--no-brackets", self.no_brackets),
+            ("--secant", self.secant),
             ("--dphi-initial", self.dphi_initial.is_some()),
             ("--max-fire-iterations", self.max_fire_iterations.is_some()),
             ("--size-ratio", self.size_ratio.is_some()),
@@ -214,6 +219,7 @@ fn plan(args: RunArgs) -> Result<Plan, Failure> {
         }
         p.numeric_g = args.numeric_g || cfg.numeric_g.unwrap_or(false);
         p.bracket_changes = !(args.no_brackets || cfg.no_brackets.unwrap_or(false));
+        p.secant_steps = args.secant || cfg.secant.unwrap_or(false);
         if let Some(v) = args.max_fire_iterations.or(cfg.max_fire_iterations) {
             params.fire.max_iterations = v;
         }
