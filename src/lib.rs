@@ -16,3 +16,4 @@ pub mod protocol;
 pub mod record;
 pub mod space;
 pub mod study;
+pub mod usage;

@@ -68,29 +68,8 @@ impl Failure {
     }
 }
 
-/// Parses the command line; usage errors become one line and exit code 2.
 fn parse() -> Result<Cli, ExitCode> {
-    match Cli::try_parse() {
-        Ok(cli) => Ok(cli),
-        Err(e) if !e.use_stderr() => {
-            // --help and --version.
-            let _ = e.print();
-            Err(ExitCode::SUCCESS)
-        }
-        Err(e) => {
-            // clap's message up to its usage block, on one line.
-            let text = e.to_string();
-            let head: Vec<&str> = text
-                .lines()
-                .take_while(|l| !l.trim().is_empty())
-                .map(str::trim)
-                .collect();
-            let line = head.join(" ");
-            let line = line.strip_prefix("error: ").unwrap_or(&line);
-            eprintln!("error: {line} (see --help)");
-            Err(ExitCode::from(2))
-        }
-    }
+    jamrec::usage::parse_or_exit::<Cli>()
 }
 
 /// Writes `text` to stdout; a closed pipe (`| head`) is not an error.

@@ -69,27 +69,7 @@ pub struct Output {
 }
 
 fn parse() -> Result<Cli, ExitCode> {
-    match Cli::try_parse() {
-        Ok(c) => Ok(c),
-        Err(e) if !e.use_stderr() => {
-            let _ = e.print();
-            Err(ExitCode::SUCCESS)
-        }
-        Err(e) => {
-            let text = e.to_string();
-            let head: Vec<&str> = text
-                .lines()
-                .take_while(|l| !l.trim().is_empty())
-                .map(str::trim)
-                .collect();
-            let line = head.join(" ");
-            eprintln!(
-                "error: {} (see --help)",
-                line.strip_prefix("error: ").unwrap_or(&line)
-            );
-            Err(ExitCode::from(2))
-        }
-    }
+    jamrec::usage::parse_or_exit::<Cli>()
 }
 
 fn main() -> ExitCode {

@@ -1,0 +1,46 @@
+//! Command-line parsing shared by the binaries: clap's usage errors as one
+//! line (the project's error convention) with exit code 2.
+
+use std::process::ExitCode;
+
+/// Parses the command line into `T`. `--help` and `--version` print and exit
+/// 0; a usage error prints `error: <clap's message up to its usage block, on
+/// one line> (see --help)` and exits 2.
+pub fn parse_or_exit<T: clap::Parser>() -> Result<T, ExitCode> {
+    match T::try_parse() {
+        Ok(cli) => Ok(cli),
+        Err(e) if !e.use_stderr() => {
+            let _ = e.print();
+            Err(ExitCode::SUCCESS)
+        }
+        Err(e) => {
+            eprintln!("error: {} (see --help)", one_line(&e.to_string()));
+            Err(ExitCode::from(2))
+        }
+    }
+}
+
+/// clap's rendered message up to its first blank line, joined on one line,
+/// without the leading `error: `.
+#[must_use]
+pub fn one_line(text: &str) -> String {
+    let head: Vec<&str> = text
+        .lines()
+        .take_while(|l| !l.trim().is_empty())
+        .map(str::trim)
+        .collect();
+    let line = head.join(" ");
+    line.strip_prefix("error: ").unwrap_or(&line).to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn joins_the_message_before_the_usage_block() {
+        let t = "error: the following required arguments were not provided:\n  --resume-from <RUN.mcap>\n\nUsage: jamrec run\n";
+        assert_eq!(
+            super::one_line(t),
+            "the following required arguments were not provided: --resume-from <RUN.mcap>"
+        );
+    }
+}
