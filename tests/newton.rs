@@ -374,17 +374,37 @@ fn changes(msgs: &[Message]) -> Vec<(Vec<(u32, u32)>, Vec<(u32, u32)>, f64, f64)
 
 #[test]
 fn newton_protocol_equals_the_reference_and_is_exact() {
-    // Two trajectories whose networks agree throughout (checked): the same
-    // ladder networks, the same changes with the same pairs, every exact
-    // point-change P* inside the reference bracket, and located brackets a
-    // few ulps of phi wide.
+    // Up to the first jump (a change of more than one contact, in either
+    // protocol): the same ladder networks, the same changes with the same
+    // pairs, every exact point-change P* inside the reference bracket, and
+    // located brackets a few ulps of phi wide. After a jump the minimum
+    // reached depends on the path (the reference's FIRE leaves a family at a
+    // finite step, continuation follows it to its fold).
     for (alpha, seed) in [(2.0, 3u64), (2.5, 1)] {
         let newton = run::<2>(&small_run(2, 32, alpha, seed, ProtocolMode::Newton));
         let reference = run::<2>(&small_run(2, 32, alpha, seed, ProtocolMode::Reference));
+        let (cn, cr) = (changes(&newton), changes(&reference));
+        let point = |c: &(Vec<(u32, u32)>, Vec<(u32, u32)>, f64, f64)| c.0.len() + c.1.len() == 1;
+        let first_jump = |c: &[(Vec<(u32, u32)>, Vec<(u32, u32)>, f64, f64)]| {
+            c.iter().position(|c| !point(c)).unwrap_or(c.len())
+        };
+        let upto = first_jump(&cn).min(first_jump(&cr));
+        assert!(upto >= 1, "a test with point changes before the first jump");
+        // Ladder states accepted before the first jump's interval.
+        let jump_from = |m: &[Message], k: usize| {
+            m.iter()
+                .filter_map(|m| match m {
+                    Message::Change(c) => Some(c.from_state_index),
+                    _ => None,
+                })
+                .nth(k)
+                .unwrap_or(u64::MAX)
+        };
+        let before = jump_from(&newton, upto).min(jump_from(&reference, upto));
         let (sn, sr) = (ladder_states(&newton), ladder_states(&reference));
         let ladder = |v: &[&msg::PackingState]| -> Vec<(Vec<u32>, Vec<u32>)> {
             v.iter()
-                .filter(|s| s.phase == msg::Phase::Ladder as i32)
+                .filter(|s| s.phase == msg::Phase::Ladder as i32 && s.state_index <= before)
                 .map(|s| (s.contact_i.clone(), s.contact_j.clone()))
                 .collect()
         };
@@ -393,23 +413,11 @@ fn newton_protocol_equals_the_reference_and_is_exact() {
             ladder(&sr),
             "alpha {alpha} seed {seed}: ladder networks"
         );
-        let (cn, cr) = (changes(&newton), changes(&reference));
-        assert_eq!(cn.len(), cr.len());
-        assert!(cn.len() >= 3, "a test with changes");
-        for (k, (n, r)) in cn.iter().zip(&cr).enumerate() {
+        for (k, (n, r)) in cn.iter().zip(&cr).take(upto).enumerate() {
             assert_eq!((&n.0, &n.1), (&r.0, &r.1), "change {k}: pairs");
-            // A point change (one contact formed or opened) located exactly
-            // lies in the reference bracket (its P* is the lower end; the
-            // rounding of P is far below the bracket). A rearrangement's
-            // bracket depends on the path (the reference's FIRE leaves the
-            // family at a finite step, continuation follows it to the fold).
-            if n.0.len() + n.1.len() != 1 {
-                eprintln!(
-                    "change {k}: rearrangement at P {} (reference [{}, {}])",
-                    n.2, r.2, r.3
-                );
-                continue;
-            }
+            // A point change located exactly lies in the reference bracket
+            // (its P* is the lower end; P's rounding is far below the
+            // bracket).
             assert!(
                 n.2 >= r.2 * (1.0 - 1e-9) && n.2 <= r.3 * (1.0 + 1e-9),
                 "change {k}: P* {} outside [{}, {}]",
@@ -418,6 +426,12 @@ fn newton_protocol_equals_the_reference_and_is_exact() {
                 r.3
             );
         }
+        eprintln!(
+            "alpha {alpha} seed {seed}: {upto} point changes agree before the first jump; \
+             {} changes (newton) vs {} (reference) in all",
+            cn.len(),
+            cr.len()
+        );
         let mut worst: f64 = 0.0;
         let mut worst_fire: f64 = 0.0;
         let mut widths = Vec::new();
@@ -453,7 +467,11 @@ fn newton_protocol_equals_the_reference_and_is_exact() {
                             worst_fire = worst_fire.max(ratio / floor);
                         }
                     }
-                    if !c.bracket_step_cap {
+                    // Point changes: located to a few ulps (up to 8 ulps x
+                    // 10^k where FIRE's end state flickers at the rounding
+                    // level and the upper end is found by stepping past).
+                    if c.added_i.len() + c.removed_i.len() == 1 {
+                        assert!(!c.bracket_step_cap, "change {}", c.change_index);
                         widths.push(c.phi_rel_width);
                     }
                 }
@@ -469,7 +487,7 @@ fn newton_protocol_equals_the_reference_and_is_exact() {
             "worst FIRE end state at {worst_fire} floors"
         );
         assert!(
-            !widths.is_empty() && widths.iter().all(|&w| w > 0.0 && w <= 1e-14),
+            !widths.is_empty() && widths.iter().all(|&w| w > 0.0 && w <= 1e-12),
             "{widths:?}"
         );
         let end = |m: &[Message]| {
@@ -487,4 +505,67 @@ fn newton_protocol_equals_the_reference_and_is_exact() {
         );
         assert!(en.force_evaluations * 5 < er.force_evaluations);
     }
+}
+
+#[test]
+fn newton_protocol_crosses_instabilities_without_ping_pong_or_step_caps() {
+    // 2D N = 32, alpha 2, seed 1 up to P = 1e-2: near P = 4.15e-4 a contact
+    // opens into a state with no stable family (Newton fails on it at every
+    // phi above, FIRE from just above re-forms the contact), and near
+    // P = 8.3e-3 P(phi) jumps over the acceptance window. Before the fixes
+    // the first cycled open/form at the same phi and the second stalled a
+    // regula falsi on a rounded phi until the 20 000-step cap.
+    let mut r = small_run(2, 32, 2.0, 1, ProtocolMode::Newton);
+    r.protocol.pressure_max = 1e-2;
+    r.protocol.per_decade = 3;
+    let msgs = run::<2>(&r);
+    let steps = msgs
+        .iter()
+        .filter(|m| matches!(m, Message::Step(_)))
+        .count();
+    let ladder = ladder_states(&msgs)
+        .into_iter()
+        .filter(|s| s.phase == msg::Phase::Ladder as i32)
+        .count();
+    assert_eq!(ladder, 13, "every target 1e-6 .. 1e-2 accepted");
+    assert!(steps < 3_000, "{steps} compression steps");
+    let all: Vec<&msg::ContactChange> = msgs
+        .iter()
+        .filter_map(|m| match m {
+            Message::Change(c) => Some(c),
+            _ => None,
+        })
+        .collect();
+    let instabilities = all
+        .iter()
+        .filter(|c| c.event == msg::ChangeEvent::Instability as i32)
+        .count();
+    assert!(instabilities >= 1, "{instabilities} instabilities");
+    for w in all.windows(2) {
+        let (p, q) = (w[0], w[1]);
+        let undoes = p.added_i == q.removed_i
+            && p.added_j == q.removed_j
+            && p.removed_i == q.added_i
+            && p.removed_j == q.added_j;
+        let (pp, qp) = (
+            p.upper.as_ref().expect("upper").phi,
+            q.upper.as_ref().expect("upper").phi,
+        );
+        assert!(
+            !(undoes && (qp - pp).abs() <= 64.0 * f64::EPSILON * pp),
+            "changes {} and {} undo each other at phi {pp}",
+            p.change_index,
+            q.change_index
+        );
+    }
+    // A bracket from an unjammed lower end (after a collapse) is bisected in
+    // P, and two changes at one phi (a contact opens as another forms) can
+    // exhaust the refinement: both are flagged. Here that is rare.
+    let capped: Vec<u64> = all
+        .iter()
+        .filter(|c| c.bracket_step_cap)
+        .map(|c| c.change_index)
+        .collect();
+    eprintln!("{} changes, capped {capped:?}", all.len());
+    assert!(capped.len() <= 2, "capped {capped:?} of {}", all.len());
 }

@@ -273,9 +273,26 @@ fn assert_same(got: &[Message], want: &[Message], what: &str) {
 
 #[test]
 fn resuming_from_every_state_reproduces_the_uninterrupted_run() {
+    resume_from_every_state(&small_params(5));
+}
+
+#[test]
+fn newton_protocol_resumes_from_every_state_to_the_same_messages() {
+    // N = 32, alpha 2, seed 1: point changes and a rearrangement between
+    // ladder states, each located in phi by Newton trials, so a resume
+    // re-runs brackets and refinements.
+    let mut params = RunParams::new(2, 32, 2.0, 1);
+    params.protocol.pressure_min = 1e-6;
+    params.protocol.pressure_max = 1e-3;
+    params.protocol.per_decade = 2;
+    params.protocol.mode = jamrec::protocol::ProtocolMode::Newton;
+    params.no_timings = true;
+    resume_from_every_state(&params);
+}
+
+fn resume_from_every_state(params: &RunParams) {
     let dir = jamrec::scratch::tempdir().expect("tempdir");
-    let params = small_params(5);
-    let (_, live) = record(dir.path(), &params);
+    let (_, live) = record(dir.path(), params);
     let header = live.iter().find_map(|m| {
         if let Message::Header(h) = m {
             Some(h.clone())

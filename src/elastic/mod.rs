@@ -22,5 +22,5 @@ pub use hessian::{HessianError, PinnedFactor, PinnedIndex, project_out_translati
 pub use newton::{NewtonParams, NewtonReport, NewtonStatus, newton_polish};
 pub use numeric::{numeric_bulk_modulus, numeric_shear_modulus};
 pub use report::{PackingReport, measure_packing};
-pub use soft::{SoftSpots, next_event, soft_spots};
+pub use soft::{NextEvent, SoftSpots, next_event, soft_spots};
 pub use tangent::{Tangent, family_tangent, lowest_eigenvalue};

@@ -21,8 +21,8 @@ pub struct SoftSpots {
     /// Smallest backbone contact force `|U'|` (infinite if none) and the pair.
     pub weakest_contact: (f64, u32, u32),
     /// The next event predicted linearly along the family tangent: the
-    /// smallest `d ln phi > 0` at which a neighbour pair's gap closes or a
-    /// contact's overlap vanishes (infinite if none), the pair, and the
+    /// smallest `d ln phi > 0` at which a gap between two non-rattlers closes
+    /// or a contact's overlap vanishes (infinite if none), the pair, and the
     /// pressure there, `P + B d ln phi` (NaN without a factorizable Hessian).
     pub next_event: (f64, u32, u32, f64),
 }
@@ -58,7 +58,13 @@ pub fn soft_spots<const D: usize>(
     let (lambda_min, next_event) = match PinnedFactor::new(&bb) {
         Ok(f) => (
             lowest_eigenvalue(&bb, &f, 300, 1e-12).0,
-            predict_event(packing, field, obs, &bb, &f),
+            predict_event(
+                packing,
+                field,
+                obs,
+                &bb,
+                &family_tangent(packing, &bb, &f).nonaffine,
+            ),
         ),
         Err(_) => (f64::NAN, (f64::INFINITY, 0, 0, f64::NAN)),
     };
@@ -70,16 +76,33 @@ pub fn soft_spots<const D: usize>(
     }
 }
 
-/// [`SoftSpots::next_event`] alone: `None` without a factorizable Hessian.
+/// The next event along the family from a state, with the family's
+/// non-affine response (the predictor of a continuation step).
+#[derive(Clone, Debug)]
+pub struct NextEvent<const D: usize> {
+    /// As [`SoftSpots::next_event`]: `(d ln phi, i, j, P there)`.
+    pub event: (f64, u32, u32, f64),
+    /// The non-affine response `u` per unit isotropic strain (zero on
+    /// rattlers): along the family `dx/d ln phi = -(x + u) / d`.
+    pub nonaffine: Vec<crate::space::Vector<D>>,
+}
+
+/// [`SoftSpots::next_event`] and the tangent it was predicted along: `None`
+/// without a factorizable Hessian.
 #[must_use]
 pub fn next_event<const D: usize>(
     packing: &Packing<D>,
     field: &mut ForceField<D>,
     obs: &Observables<D>,
-) -> Option<(f64, u32, u32, f64)> {
+) -> Option<NextEvent<D>> {
     let bb = Backbone::new(obs, packing.sim_box.volume());
     let f = PinnedFactor::new(&bb).ok()?;
-    Some(predict_event(packing, field, obs, &bb, &f))
+    let tangent = family_tangent(packing, &bb, &f);
+    let event = predict_event(packing, field, obs, &bb, &tangent.nonaffine);
+    Some(NextEvent {
+        event,
+        nonaffine: tangent.nonaffine,
+    })
 }
 
 /// The first root of the linearised event functions along the tangent (see
@@ -90,10 +113,8 @@ fn predict_event<const D: usize>(
     field: &mut ForceField<D>,
     obs: &Observables<D>,
     bb: &Backbone<D>,
-    factor: &PinnedFactor<D>,
+    u: &[crate::space::Vector<D>],
 ) -> (f64, u32, u32, f64) {
-    let tangent = family_tangent(packing, bb, factor);
-    let u = &tangent.nonaffine;
     let d = D as f64;
     // B = (1/(d^2 V)) [sum (r^2 U'' + r U') + Xi_B . u] + P, with u = -M^+ Xi_B.
     let (_, xib) = bb.mixed_derivatives();
@@ -105,6 +126,12 @@ fn predict_event<const D: usize>(
     field.refresh(packing);
     for &[i, j] in field.pairs() {
         let (iu, ju) = (i as usize, j as usize);
+        // A rattler follows the box affinely in the tangent but is relaxed
+        // alone in every state: its gaps predict nothing (a rattler joins
+        // the backbone when its cage closes, which the Hessian does not see).
+        if obs.rattler[iu] || obs.rattler[ju] {
+            continue;
+        }
         let rij = b.min_image(packing.positions[iu] - packing.positions[ju]);
         let r = rij.norm();
         let sigma = 0.5 * (packing.diameters[iu] + packing.diameters[ju]);

@@ -16,7 +16,7 @@ use std::time::Instant;
 use super::compress::{Aim, Search, predicted_dphi, reach_target, secant};
 use super::context::Context;
 use super::messages::{StateLabel, displacements, flat, max_norm, max_norm_backbone};
-use super::refine::{Event, Refinement, classify_event, refine_in_phi};
+use super::refine::{Event, Refinement, classify_event, escape, refine_in_phi};
 use super::trial::Trial;
 use super::{ProtocolError, ProtocolMode};
 use crate::msg;
@@ -49,107 +49,69 @@ pub fn bracket_interval<const D: usize>(
 ) -> Result<u64, ProtocolError> {
     let t0 = Instant::now();
     let width = ctx.params.protocol.bracket_rel_width;
+    let newton = ctx.params.protocol.mode == ProtocolMode::Newton;
     let goal = ctx.bracket_network(&hi.trial);
     let mut start = lo.clone();
     let mut found = 0u64;
+    // The network before the last change and the phi it was located at.
+    let mut last: Option<(crate::energy::ContactNetwork, f64)> = None;
     while ctx.bracket_network(&start.trial) != goal
         && found < u64::from(ctx.params.protocol.max_changes_per_interval)
     {
         let net_a = ctx.bracket_network(&start.trial);
-        let (mut a, mut b) = (start.clone(), hi.clone());
-        let (mut hist_w, mut hist_d, mut hist_phi) = (Vec::new(), Vec::new(), Vec::new());
-        let mut steps = 0u32;
-        let mut ended_on_jump = false;
-        let newton = ctx.params.protocol.mode == ProtocolMode::Newton;
-        while (b.trial.pressure() - a.trial.pressure()) / a.trial.pressure() > width && steps < 200
-        {
-            let mid = (a.target * b.target).sqrt();
-            // After a jump the lower end can lie above the next midpoint:
-            // the Newton protocol then brackets in phi alone (below).
-            if newton && mid <= a.trial.pressure() * (1.0 + ctx.params.protocol.zeta) {
-                break;
-            }
-            let pa = (a.trial.phi(), a.trial.pressure());
-            let pb = (b.trial.phi(), b.trial.pressure());
-            let gap = pb.0 - pa.0;
-            let dphi = predicted_dphi(pa.1, mid, secant(pa, pb), gap.max(0.0), 0.5 * gap.abs());
-            let aim = Aim {
-                target: mid,
-                dphi,
-                phase: msg::Phase::Bracket,
-                target_index: *change_index as u32,
-            };
-            let jumped = match reach_target(ctx, &a.trial, aim)? {
-                Search::Accepted(r) => {
-                    let next = Anchored {
-                        trial: r.accepted,
-                        target: mid,
-                        step: r.step,
-                    };
-                    if ctx.bracket_network(&next.trial) == net_a {
-                        a = next;
-                    } else {
-                        b = next;
-                    }
-                    false
+        // The Newton protocol goes straight to the location in phi, from the
+        // state along its family; it bisects in P first (FIRE trials) only
+        // where that ping-pongs (below).
+        // From an unjammed state there is no family to follow: the Newton
+        // protocol bisects in P there, as the reference does.
+        let in_p = !newton || net_a.is_empty();
+        let (mut cut, refined) = if newton && !in_p {
+            let mut cut = Cut::new(start.clone(), hi.clone());
+            let refined = refine_in_phi(ctx, &mut cut.a, &mut cut.b, *change_index as u32)?;
+            // Ping-pong: the change found undoes the last one at the same phi
+            // (a contact opened and the family without it closes the gap at
+            // once, or the reverse). Neither family continues past this phi:
+            // an instability. FIRE decides where the packing goes from a
+            // finite step past it.
+            let undoes_last = last.as_ref().is_some_and(|(net, phi)| {
+                ctx.bracket_network(&cut.b.trial) == *net
+                    && (cut.b.trial.phi() - phi).abs() <= 64.0 * f64::EPSILON * phi
+            });
+            if undoes_last {
+                let before = last.as_ref().map(|l| l.0.clone()).unwrap_or_default();
+                cut = Cut::new(start.clone(), hi.clone());
+                let (upper, steps) = escape(ctx, &start, hi, *change_index as u32, &|net| {
+                    *net != net_a && *net != before
+                })?;
+                cut.steps = steps;
+                if let Some(u) = upper {
+                    cut.b = u;
                 }
-                // P jumps over the window at this phi: the bracket is as narrow
-                // in phi as floating point allows; end it on the jump.
-                // If the last state below the jump has already left the
-                // lower network, a change lies between `a` and it: bisect on
-                // towards that one instead (the jump is bracketed later).
-                Search::Jump { below, above, step } => {
-                    let below_step = step.saturating_sub(1);
-                    let below = Anchored {
-                        trial: below,
-                        target: mid,
-                        step: below_step,
-                    };
-                    if ctx.bracket_network(&below.trial) == net_a {
-                        a = below;
-                        b = Anchored {
-                            trial: above,
-                            target: mid,
-                            step,
-                        };
-                        true
-                    } else {
-                        b = below;
-                        false
-                    }
-                }
-            };
-            steps += 1;
-            let (_, nonaffine) = displacements(&a.trial.packing, &b.trial.packing);
-            hist_w.push((b.trial.pressure() - a.trial.pressure()) / a.trial.pressure());
-            hist_d.push(max_norm_backbone(
-                &nonaffine,
-                &a.trial.obs.rattler,
-                &b.trial.obs.rattler,
-            ));
-            hist_phi.push((b.trial.phi() - a.trial.phi()) / a.trial.phi());
-            if jumped {
-                ended_on_jump = true;
-                break;
+                cut.ended_on_jump = true;
+                record_cut(&mut cut);
             }
-        }
+            (cut, refined)
+        } else {
+            let cut = bisect_in_p(ctx, &start, hi, &net_a, *change_index as u32, width)?;
+            (cut, Refinement::default())
+        };
+        let (a, b) = (&cut.a, &cut.b);
         // The cap, not the width or a jump, ended the bisection.
-        let mut step_cap = !ended_on_jump
+        let mut step_cap = in_p
+            && !cut.ended_on_jump
             && (b.trial.pressure() - a.trial.pressure()) / a.trial.pressure() > width;
-        // Newton mode: locate the change in phi to a few ulps.
-        let mut refined = Refinement::default();
-        if newton {
-            refined = refine_in_phi(ctx, &mut a, &mut b, *change_index as u32)?;
+        let mut steps = cut.steps;
+        if !in_p {
             step_cap = refined.capped;
             steps += refined.steps;
-            hist_w.extend_from_slice(&refined.p_widths);
-            hist_phi.extend_from_slice(&refined.phi_widths);
-            hist_d.extend_from_slice(&refined.displacements);
+            cut.hist_w.extend_from_slice(&refined.p_widths);
+            cut.hist_phi.extend_from_slice(&refined.phi_widths);
+            cut.hist_d.extend_from_slice(&refined.displacements);
         }
         // A few ulps of phi apart, P still differs by far more than its
         // rounding (about 1e-9 relative at onset): an instability.
         let p_jump = (b.trial.pressure() - a.trial.pressure()).abs() / a.trial.pressure();
-        let event = if ended_on_jump || (newton && !refined.capped && p_jump > P_JUMP_MIN) {
+        let event = if cut.ended_on_jump || (!in_p && !refined.capped && p_jump > P_JUMP_MIN) {
             msg::ChangeEvent::Instability
         } else {
             match classify_event(&net_a, &ctx.bracket_network(&b.trial)) {
@@ -163,21 +125,142 @@ pub fn bracket_interval<const D: usize>(
             && ctx.bracket_network(&b.trial) != goal;
         emit_change(
             ctx,
-            &a,
-            &b,
+            a,
+            b,
             from,
             to,
             *change_index,
             steps,
-            (hist_w, hist_d, hist_phi),
+            (cut.hist_w, cut.hist_d, cut.hist_phi),
             (step_cap, truncated),
             (event, refined.steps),
         )?;
         *change_index += 1;
-        start = b;
+        last = Some((net_a, b.trial.phi()));
+        start = cut.b;
     }
     ctx.counters.bracket_time += t0.elapsed();
     Ok(found)
+}
+
+/// A bracket `[a, b]` of one change and how it was narrowed.
+struct Cut<const D: usize> {
+    a: Anchored<D>,
+    b: Anchored<D>,
+    steps: u32,
+    ended_on_jump: bool,
+    hist_w: Vec<f64>,
+    hist_d: Vec<f64>,
+    hist_phi: Vec<f64>,
+}
+
+impl<const D: usize> Cut<D> {
+    fn new(a: Anchored<D>, b: Anchored<D>) -> Self {
+        Self {
+            a,
+            b,
+            steps: 0,
+            ended_on_jump: false,
+            hist_w: Vec::new(),
+            hist_d: Vec::new(),
+            hist_phi: Vec::new(),
+        }
+    }
+}
+
+/// Appends the bracket's widths and displacement to its history.
+fn record_cut<const D: usize>(cut: &mut Cut<D>) {
+    let (a, b) = (&cut.a.trial, &cut.b.trial);
+    cut.hist_w
+        .push((b.pressure() - a.pressure()) / a.pressure());
+    cut.hist_phi.push((b.phi() - a.phi()) / a.phi());
+    let (_, nonaffine) = displacements(&a.packing, &b.packing);
+    cut.hist_d.push(max_norm_backbone(
+        &nonaffine,
+        &a.obs.rattler,
+        &b.obs.rattler,
+    ));
+}
+
+/// The bisection in target pressure of the module docs, from `start`
+/// (network `net_a`) towards `hi`, until the relative width is `width`, a
+/// jump ends it, or 200 steps.
+fn bisect_in_p<const D: usize>(
+    ctx: &mut Context<'_, D>,
+    start: &Anchored<D>,
+    hi: &Anchored<D>,
+    net_a: &crate::energy::ContactNetwork,
+    target_index: u32,
+    width: f64,
+) -> Result<Cut<D>, ProtocolError> {
+    let newton = ctx.params.protocol.mode == ProtocolMode::Newton;
+    let mut cut = Cut::new(start.clone(), hi.clone());
+    while (cut.b.trial.pressure() - cut.a.trial.pressure()) / cut.a.trial.pressure() > width
+        && cut.steps < 200
+    {
+        let mid = (cut.a.target * cut.b.target).sqrt();
+        // After a jump the lower end can lie above the next midpoint:
+        // the Newton protocol then brackets in phi alone.
+        if newton && mid <= cut.a.trial.pressure() * (1.0 + ctx.params.protocol.zeta) {
+            break;
+        }
+        let pa = (cut.a.trial.phi(), cut.a.trial.pressure());
+        let pb = (cut.b.trial.phi(), cut.b.trial.pressure());
+        let gap = pb.0 - pa.0;
+        let dphi = predicted_dphi(pa.1, mid, secant(pa, pb), gap.max(0.0), 0.5 * gap.abs());
+        let aim = Aim {
+            target: mid,
+            dphi,
+            phase: msg::Phase::Bracket,
+            target_index,
+        };
+        let jumped = match reach_target(ctx, &cut.a.trial, aim)? {
+            Search::Accepted(r) => {
+                let next = Anchored {
+                    trial: r.accepted,
+                    target: mid,
+                    step: r.step,
+                };
+                if ctx.bracket_network(&next.trial) == *net_a {
+                    cut.a = next;
+                } else {
+                    cut.b = next;
+                }
+                false
+            }
+            // P jumps over the window at this phi: the bracket is as narrow
+            // in phi as floating point allows; end it on the jump.
+            // If the last state below the jump has already left the
+            // lower network, a change lies between `a` and it: bisect on
+            // towards that one instead (the jump is bracketed later).
+            Search::Jump { below, above, step } => {
+                let below = Anchored {
+                    trial: below,
+                    target: mid,
+                    step: step.saturating_sub(1),
+                };
+                if ctx.bracket_network(&below.trial) == *net_a {
+                    cut.a = below;
+                    cut.b = Anchored {
+                        trial: above,
+                        target: mid,
+                        step,
+                    };
+                    true
+                } else {
+                    cut.b = below;
+                    false
+                }
+            }
+        };
+        cut.steps += 1;
+        record_cut(&mut cut);
+        if jumped {
+            cut.ended_on_jump = true;
+            break;
+        }
+    }
+    Ok(cut)
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -12,7 +12,7 @@
 //! ladder accepts the state above and flags it, a bracket ends on it).
 
 use super::context::Context;
-use super::messages::status_code;
+use super::messages::{StepLabel, step_message};
 use super::{ProtocolError, ProtocolMode, Trial};
 use crate::msg;
 
@@ -57,6 +57,16 @@ pub enum Search<const D: usize> {
     },
 }
 
+/// The last trial above the window.
+#[derive(Clone, Copy, Debug)]
+struct Overshoot {
+    phi: f64,
+    pressure: f64,
+    /// It has the network of the state below it (Newton protocol; always
+    /// true in the reference protocol, which does not compare).
+    same_network: bool,
+}
+
 /// Compresses from `from` (which must have `P <= P_t`) until the target is
 /// accepted or a jump over the window is found.
 pub fn reach_target<const D: usize>(
@@ -85,11 +95,21 @@ pub fn reach_target<const D: usize>(
                 dphi,
             });
         }
-        let finest = dphi < 16.0 * f64::EPSILON * phi0;
+        let inside_steps = secant || (newton && below.pressure() > 0.0);
         let mut packing = below.packing.clone();
         packing.scale_to_phi(phi);
         let mut trial = ctx.relax(packing, true)?;
         let p = trial.pressure();
+        // The box length is rounded, so the trial's phi can differ from the
+        // one asked for by a few ulps. Halving always reaches `tiny`; a
+        // secant or B step aimed inside a bracket can stall on a rounded
+        // phi, so for those a trial that lands no closer than the last
+        // overshoot is the finest too.
+        let tiny = 16.0 * f64::EPSILON * phi0;
+        let finest = dphi < tiny
+            || (inside_steps
+                && (trial.phi() - phi0 < tiny
+                    || last_overshoot.is_some_and(|o: Overshoot| trial.phi() >= o.phi)));
         let outcome = if p > aim.target && p < upper {
             msg::StepOutcome::Accepted
         } else if p <= aim.target {
@@ -107,31 +127,22 @@ pub fn reach_target<const D: usize>(
             None
         };
         let step = ctx.next_step();
-        ctx.emit(msg::CompressionStep {
-            step,
-            phase: aim.phase as i32,
-            target_index: aim.target_index,
-            pressure_target: aim.target,
-            phi: trial.phi(),
-            dphi,
-            pressure: p,
-            energy: trial.obs.energy,
-            outcome: outcome as i32,
-            minimizer_status: status_code(trial.report.status),
-            fire_iterations: trial.report.iterations,
-            mean_force_sq: trial.report.mean_force_sq,
-            n_contacts_all: trial.obs.contacts.len() as u32,
-            box_len: trial.packing.sim_box.box_len,
-            newton_steps: trial.newton_steps,
-            factorizations: trial.factorizations,
-            max_force_ratio: trial.balance.max_force_ratio,
-            force_evaluations: trial.force_evaluations,
-        })?;
+        ctx.emit(step_message(
+            &trial,
+            StepLabel {
+                step,
+                phase: aim.phase,
+                target_index: aim.target_index,
+                pressure_target: aim.target,
+                dphi,
+                outcome,
+            },
+        ))?;
         match outcome {
             msg::StepOutcome::Accepted => {
                 return Ok(Search::Accepted(Reached {
                     accepted: trial,
-                    last_overshoot,
+                    last_overshoot: last_overshoot.map(|o| (o.phi, o.pressure)),
                     step,
                 }));
             }
@@ -140,7 +151,7 @@ pub fn reach_target<const D: usize>(
                 // Continuation along the family: dP/d ln phi = B, so the
                 // window's middle is d ln phi = (P_aim - P) / B away; inside a
                 // bracket the step stays in its 5 % .. 95 %.
-                let bracket = last_overshoot.filter(|o| o.0 > below.phi());
+                let bracket = last_overshoot.filter(|o| o.phi > below.phi());
                 if last_overshoot.is_some() && bracket.is_none() {
                     last_overshoot = None;
                 }
@@ -148,14 +159,18 @@ pub fn reach_target<const D: usize>(
                 // it is a few ulps wide, step onto the overshoot, which then
                 // shows the jump of P at floating-point resolution.
                 let tiny = 16.0 * f64::EPSILON * below.phi();
+                // An overshoot on another network lies past a contact change
+                // or a jump of P: B predicts nothing beyond it, so a step past
+                // the bracket's middle becomes a bisection.
                 dphi = match (b_step, bracket) {
-                    (_, Some(o)) if o.0 - below.phi() <= tiny => o.0 - below.phi(),
+                    (_, Some(o)) if o.phi - below.phi() <= tiny => o.phi - below.phi(),
                     (Some(d), Some(o)) => {
-                        let gap = o.0 - below.phi();
-                        d.clamp(0.05 * gap, 0.95 * gap)
+                        let gap = o.phi - below.phi();
+                        let cap = if o.same_network { 0.95 } else { 0.5 };
+                        d.clamp(0.05 * gap, cap * gap)
                     }
                     (Some(d), None) => d.min(4.0 * dphi.max(aim.dphi)),
-                    (None, Some(o)) => 0.5 * (o.0 - below.phi()),
+                    (None, Some(o)) => 0.5 * (o.phi - below.phi()),
                     // No B and no bracket (past a fold, P still below):
                     // grow the step until P overshoots.
                     (None, None) => (2.0 * dphi).min(ctx.params.protocol.dphi_initial),
@@ -167,8 +182,8 @@ pub fn reach_target<const D: usize>(
                 if secant {
                     match last_overshoot {
                         // The bracket still holds: interpolate inside it.
-                        Some(o) if o.0 > below.phi() => {
-                            dphi = regula_falsi(&below, o, aim.target, zeta)
+                        Some(o) if o.phi > below.phi() => {
+                            dphi = regula_falsi(&below, (o.phi, o.pressure), aim.target, zeta)
                         }
                         // Compressed past the old overshoot and still below
                         // (the instability is path dependent): forget it and
@@ -190,9 +205,18 @@ pub fn reach_target<const D: usize>(
                 });
             }
             _ => {
-                last_overshoot = Some((trial.phi(), p));
+                let same_network = !newton || trial.network() == below.network();
+                last_overshoot = Some(Overshoot {
+                    phi: trial.phi(),
+                    pressure: p,
+                    same_network,
+                });
                 expanding = false;
-                dphi = if secant || (newton && below.pressure() > 0.0) {
+                // Regula falsi assumes P continuous across the bracket; the
+                // Newton protocol bisects one whose ends differ in network
+                // (regula falsi across a jump of P shrinks it by only a few
+                // per cent a step).
+                dphi = if secant || (newton && same_network && below.pressure() > 0.0) {
                     regula_falsi(&below, (trial.phi(), p), aim.target, zeta)
                 } else {
                     dphi * 0.5

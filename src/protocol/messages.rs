@@ -18,6 +18,48 @@ pub fn status_code(s: MinimizerStatus) -> i32 {
     }
 }
 
+/// Where a compression step belongs and what it aimed at.
+#[derive(Clone, Copy, Debug)]
+pub struct StepLabel {
+    /// Step clock value.
+    pub step: u64,
+    /// Phase.
+    pub phase: msg::Phase,
+    /// Target (or change) index.
+    pub target_index: u32,
+    /// Target pressure.
+    pub pressure_target: f64,
+    /// Step in phi from the state it started from.
+    pub dphi: f64,
+    /// How it compares with the target.
+    pub outcome: msg::StepOutcome,
+}
+
+/// The `CompressionStep` message of one relaxed trial.
+#[must_use]
+pub fn step_message<const D: usize>(t: &Trial<D>, l: StepLabel) -> msg::CompressionStep {
+    msg::CompressionStep {
+        step: l.step,
+        phase: l.phase as i32,
+        target_index: l.target_index,
+        pressure_target: l.pressure_target,
+        phi: t.phi(),
+        dphi: l.dphi,
+        pressure: t.pressure(),
+        energy: t.obs.energy,
+        outcome: l.outcome as i32,
+        minimizer_status: status_code(t.report.status),
+        fire_iterations: t.report.iterations,
+        mean_force_sq: t.report.mean_force_sq,
+        n_contacts_all: t.obs.contacts.len() as u32,
+        box_len: t.packing.sim_box.box_len,
+        newton_steps: t.newton_steps,
+        factorizations: t.factorizations,
+        max_force_ratio: t.balance.max_force_ratio,
+        force_evaluations: t.force_evaluations,
+    }
+}
+
 /// `x`, or 0 when it is not finite: the soft-spot fields record "not
 /// computed" (no factorizable Hessian) and "none" (no gap, no predicted
 /// event) as 0, since JSON has no NaN or infinity and the JSON Lines copy

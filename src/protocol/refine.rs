@@ -15,7 +15,9 @@
 //!   predicted inside it (an instability: the Hessian softens instead);
 //! - a trial on `a`'s side (Newton converged on `N_a`) becomes `a`; any other
 //!   only lowers the upper bound, without a full relaxation;
-//! - once the bracket is a few ulps wide, the state at its upper bound is
+//! - once the bracket is a few ulps wide: if Newton converged at the upper
+//!   bound on another network (a stable state continuous with `a`: a point
+//!   change), that state is `b`; otherwise the state at the upper bound is
 //!   relaxed in full (FIRE, then Newton) and becomes `b` (if it still has
 //!   `N_a`, the search goes on above it);
 //! - at most [`REFINE_MAX_STEPS`] Newton trials (reported if reached).
@@ -25,7 +27,7 @@
 
 use super::bracket::Anchored;
 use super::context::Context;
-use super::messages::{displacements, max_norm_backbone, status_code};
+use super::messages::{StepLabel, displacements, max_norm_backbone, step_message};
 use super::{ProtocolError, Trial};
 use crate::elastic::{NewtonStatus, newton_polish};
 use crate::msg;
@@ -75,6 +77,61 @@ pub struct Refinement {
     pub displacements: Vec<f64>,
     /// The event judged from the final ends.
     pub event: Option<Event>,
+    /// The upper end was found by stepping past a fold ([`escape`]).
+    pub escaped: bool,
+}
+
+/// Smallest relative step in phi past an instability at which FIRE decides
+/// where the packing goes ([`escape`]), 8 ulps; it grows tenfold per try.
+pub const ESCAPE_FIRST_STEP: f64 = 8.0 * f64::EPSILON;
+
+/// Times the search goes on above a FIRE state that kept `N_a` before it
+/// steps past a fold instead ([`escape`]).
+pub const REFINE_MAX_RESTARTS: u32 = 2;
+
+/// Past an instability at `from`'s phi, where FIRE started a few ulps above
+/// stays on the marginal state: relaxes `from` compressed by
+/// [`ESCAPE_FIRST_STEP`], ten times more each try, below `hi`'s phi, until
+/// the state reached has a network that `left` accepts. Returns it (if any)
+/// and the trials run; each is emitted as a compression step.
+pub fn escape<const D: usize>(
+    ctx: &mut Context<'_, D>,
+    from: &Anchored<D>,
+    hi: &Anchored<D>,
+    target_index: u32,
+    left: &dyn Fn(&crate::energy::ContactNetwork) -> bool,
+) -> Result<(Option<Anchored<D>>, u32), ProtocolError> {
+    let phi0 = from.trial.phi();
+    let mut step = ESCAPE_FIRST_STEP;
+    let mut trials = 0;
+    while phi0 * (1.0 + step) < hi.trial.phi() {
+        let phi = phi0 * (1.0 + step);
+        let mut packing = from.trial.packing.clone();
+        packing.scale_to_phi(phi);
+        let trial = ctx.relax(packing, false)?;
+        let clock = ctx.next_step();
+        let away = left(&ctx.bracket_network(&trial));
+        emit_trial(
+            ctx,
+            &trial,
+            clock,
+            target_index,
+            hi.target,
+            phi - phi0,
+            !away,
+        )?;
+        trials += 1;
+        if away {
+            let upper = Anchored {
+                trial,
+                target: hi.target,
+                step: clock,
+            };
+            return Ok((Some(upper), trials));
+        }
+        step *= 10.0;
+    }
+    Ok((None, trials))
 }
 
 fn record<const D: usize>(out: &mut Refinement, a: &Anchored<D>, b: &Anchored<D>) {
@@ -104,6 +161,12 @@ pub fn refine_in_phi<const D: usize>(
     let ulps = REFINE_ULPS * f64::EPSILON;
     // Upper bound in phi: Newton on `N_a` is known to fail there (or `b`).
     let mut phi_hi = b.trial.phi();
+    // The event predicted from `a` and a's tangent, recomputed when `a` moves
+    // (one factorization, counted with the next trial).
+    let mut tangent: Option<Option<crate::elastic::NextEvent<D>>> = None;
+    // The Newton trial at `phi_hi`, when it converged (on another network).
+    let mut upper: Option<Anchored<D>> = None;
+    let mut restarts = 0u32;
     loop {
         while phi_hi - a.trial.phi() > ulps * a.trial.phi() {
             if out.steps >= REFINE_MAX_STEPS {
@@ -112,14 +175,20 @@ pub fn refine_in_phi<const D: usize>(
             }
             let pa = a.trial.phi();
             let w = phi_hi - pa;
+            let fresh = tangent.is_none();
+            let next = tangent.get_or_insert_with(|| {
+                crate::elastic::next_event(&a.trial.packing, &mut ctx.field, &a.trial.obs)
+            });
+            if fresh {
+                ctx.counters.factorizations += 1;
+            }
             // Newton on the event function from the left: the first gap to
             // close or contact to open predicted along a's tangent, aimed two
             // ulps past the root so that the bracket closes from both sides.
-            let predicted =
-                crate::elastic::next_event(&a.trial.packing, &mut ctx.field, &a.trial.obs)
-                    .map(|e| pa * e.0.exp_m1() + 2.0 * f64::EPSILON * pa)
-                    .filter(|d| d.is_finite() && *d > 0.0 && *d < w);
-            ctx.counters.factorizations += 1;
+            let predicted = next
+                .as_ref()
+                .map(|e| pa * e.event.0.exp_m1() + 2.0 * f64::EPSILON * pa)
+                .filter(|d| d.is_finite() && *d > 0.0 && *d < w);
             let dphi = predicted.map_or(0.5 * w, |d| d.min(0.95 * w));
             let mut phi = pa + dphi;
             if !(phi > pa && phi < phi_hi) {
@@ -128,8 +197,17 @@ pub fn refine_in_phi<const D: usize>(
                     break;
                 }
             }
+            // Predictor: affine compression plus the family's non-affine
+            // response, `dx = -(x + u) d ln phi / d`; Newton corrects it.
             let mut q = a.trial.packing.clone();
             q.scale_to_phi(phi);
+            if let Some(e) = next.as_ref() {
+                let shift = (phi / pa).ln() / D as f64
+                    * (q.sim_box.box_len / a.trial.packing.sim_box.box_len);
+                for (x, u) in q.positions.iter_mut().zip(&e.nonaffine) {
+                    *x -= *u * shift;
+                }
+            }
             ctx.counters.minimizations += 1;
             let r = newton_polish(&mut q, &mut ctx.field, &newton);
             ctx.counters.newton_steps += u64::from(r.steps);
@@ -148,8 +226,8 @@ pub fn refine_in_phi<const D: usize>(
             };
             let mut trial = Trial::measure(q, report, &mut ctx.field);
             trial.newton_steps = r.steps;
-            // The prediction's factorization counts with the trial.
-            trial.factorizations = r.factorizations + 1;
+            // A fresh prediction's factorization counts with the trial.
+            trial.factorizations = r.factorizations + u32::from(fresh);
             trial.force_evaluations = r.force_evals;
             let on_a = r.status == NewtonStatus::Converged && ctx.bracket_network(&trial) == net_a;
             let step = ctx.next_step();
@@ -160,10 +238,23 @@ pub fn refine_in_phi<const D: usize>(
                     target: a.target,
                     step,
                 };
+                tangent = None;
             } else {
                 phi_hi = phi;
+                // Newton converged from a's predictor on another network: a
+                // stable state continuous with a (a point change), the
+                // upper end if nothing closer to a turns up.
+                upper = (r.status == NewtonStatus::Converged).then(|| Anchored {
+                    trial,
+                    target: b.target,
+                    step,
+                });
             }
             out.steps += 1;
+        }
+        if let Some(u) = upper.take().filter(|_| !out.capped) {
+            *b = u;
+            break;
         }
         // The state just past the event: relaxed in full from a's state.
         if phi_hi < b.trial.phi() {
@@ -184,12 +275,26 @@ pub fn refine_in_phi<const D: usize>(
             out.steps += 1;
             if on_a && !out.capped {
                 // Newton failed there without a change of network (FIRE
-                // found the lower network): go on above it.
+                // found the lower network): go on above it. After
+                // REFINE_MAX_RESTARTS of these it is FIRE stuck on a marginal
+                // state at a fold (Newton fails on the softened Hessian) or a
+                // new contact flickering at the rounding level: step past.
                 *a = Anchored {
                     trial,
                     target: a.target,
                     step,
                 };
+                tangent = None;
+                if restarts >= REFINE_MAX_RESTARTS {
+                    let (upper, steps) = escape(ctx, a, b, target_index, &|net| *net != net_a)?;
+                    out.steps += steps;
+                    if let Some(u) = upper {
+                        *b = u;
+                        out.escaped = true;
+                    }
+                    break;
+                }
+                restarts += 1;
                 phi_hi = b.trial.phi();
                 continue;
             }
@@ -221,30 +326,21 @@ fn emit_trial<const D: usize>(
     dphi: f64,
     on_a: bool,
 ) -> Result<(), ProtocolError> {
-    ctx.emit(msg::CompressionStep {
-        step,
-        phase: msg::Phase::Bracket as i32,
-        target_index,
-        pressure_target: target,
-        phi: trial.phi(),
-        dphi,
-        pressure: trial.pressure(),
-        energy: trial.obs.energy,
-        outcome: if on_a {
-            msg::StepOutcome::Below
-        } else {
-            msg::StepOutcome::Overshoot
-        } as i32,
-        minimizer_status: status_code(trial.report.status),
-        fire_iterations: trial.report.iterations,
-        mean_force_sq: trial.report.mean_force_sq,
-        n_contacts_all: trial.obs.contacts.len() as u32,
-        box_len: trial.packing.sim_box.box_len,
-        newton_steps: trial.newton_steps,
-        factorizations: trial.factorizations,
-        max_force_ratio: trial.balance.max_force_ratio,
-        force_evaluations: trial.force_evaluations,
-    })
+    ctx.emit(step_message(
+        trial,
+        StepLabel {
+            step,
+            phase: msg::Phase::Bracket,
+            target_index,
+            pressure_target: target,
+            dphi,
+            outcome: if on_a {
+                msg::StepOutcome::Below
+            } else {
+                msg::StepOutcome::Overshoot
+            },
+        },
+    ))
 }
 
 #[cfg(test)]
