@@ -190,7 +190,7 @@ fn the_arrow_ipc_archive_equals_the_parquet_archive() {
         }
         compared_rows += pq.num_rows();
     }
-    assert!(compared_rows > 1000, "{compared_rows} rows compared");
+    assert!(compared_rows > 300, "{compared_rows} rows compared");
 
     // Uncompressed IPC is larger than zstd IPC where there is much to
     // compress (the positions).

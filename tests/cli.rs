@@ -1597,7 +1597,12 @@ fn inspect_and_view_reject_files_that_are_not_recordings() {
 #[test]
 fn inspect_reports_a_damaged_recording_and_exits_3() {
     let dir = temp();
-    assert_success(&run_fast(dir.path(), &["--quiet", "--no-timings"]));
+    // The reference protocol's recording of this ladder spans several
+    // chunks (the Newton protocol's is smaller); the damage goes in the third.
+    assert_success(&run_fast(
+        dir.path(),
+        &["--quiet", "--no-timings", "--protocol", "reference"],
+    ));
     let file = format!("runs/{RUN_ID}.mcap");
     let mcap = fs::read(dir.path().join(&file)).expect("read the recording");
     let whole = inspect(dir.path(), &file)["messages"]

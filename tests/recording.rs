@@ -106,7 +106,11 @@ fn every_message_reads_back_bit_for_bit_and_filters_work() {
 #[test]
 fn damaged_files_give_clear_errors_or_flagged_partial_reads() {
     let dir = jamrec::scratch::tempdir().expect("tempdir");
-    let (path, live) = record(dir.path(), &small_params(4));
+    // The reference protocol's recording: long enough that a cut at 30 %
+    // loses messages, not only the summary.
+    let mut params = small_params(4);
+    params.protocol.mode = jamrec::protocol::ProtocolMode::Reference;
+    let (path, live) = record(dir.path(), &params);
     let bytes = std::fs::read(&path).expect("bytes");
     // Empty.
     let empty = dir.path().join("empty.mcap");

@@ -7,15 +7,15 @@ use crate::minimize::FireParams;
 /// How every trial state is minimized.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum ProtocolMode {
-    /// PHYSICS.md 5 and 6: FIRE to its rounding floor at every trial (the
-    /// default until the Newton protocol is robust on every trajectory: see
-    /// the README).
-    #[default]
+    /// PHYSICS.md 5 and 6: FIRE to its rounding floor at every trial, and
+    /// changes bracketed by bisection in target pressure.
     Reference,
-    /// The same ladder and brackets, every state finished by Newton's method
+    /// The default. The same ladder, every state finished by Newton's method
     /// at fixed network (PHYSICS.md 9): a compressed state is first tried by
-    /// Newton alone, otherwise FIRE runs and Newton finishes; changes are
-    /// located in phi to a few ulps.
+    /// Newton alone, otherwise FIRE runs and Newton finishes; the step to a
+    /// target comes from B; changes are located in phi to a few ulps by
+    /// Newton trials along the family from the state below them.
+    #[default]
     Newton,
 }
 
@@ -70,7 +70,7 @@ pub struct ProtocolParams {
     /// the bracket instead of halving `dphi` (same acceptance rule). Default
     /// false: the reference protocol of PHYSICS.md 5.
     pub secant_steps: bool,
-    /// How trial states are minimized. Default [`ProtocolMode::Reference`].
+    /// How trial states are minimized. Default [`ProtocolMode::Newton`].
     pub mode: ProtocolMode,
     /// Newton mode: when FIRE has to run (a cold start, or Newton alone
     /// failed on a compressed state), it hands off to Newton once its largest
@@ -101,7 +101,7 @@ impl ProtocolParams {
             numeric_dgamma: 1e-6,
             numeric_g: false,
             secant_steps: false,
-            mode: ProtocolMode::Reference,
+            mode: ProtocolMode::Newton,
             newton_handoff: 0.0,
         }
     }

@@ -72,14 +72,15 @@ pub struct RunArgs {
     /// Do not bracket contact changes
     #[arg(long)]
     no_brackets: bool,
-    /// The fast protocol: regula falsi steps after the first overshoot instead
-    /// of halving dphi (same acceptance rule; see the README)
+    /// The reference protocol with regula falsi steps after the first
+    /// overshoot instead of halving dphi (same acceptance rule; implies
+    /// `--protocol reference`; see the README)
     #[arg(long)]
     secant: bool,
     /// How trial states are minimized: `reference` (FIRE to its floor,
     /// PHYSICS.md 5) or `newton` (Newton's method at fixed network: force
     /// balance at the rounding floor, changes located to a few ulps of phi;
-    /// see the README) [default: reference]
+    /// see the README) [default: newton]
     #[arg(long, value_name = "MODE", value_parser = ["newton", "reference"])]
     protocol: Option<String>,
     /// Newton mode: FIRE hands off to Newton once its largest force is below
@@ -233,9 +234,17 @@ fn plan(args: RunArgs) -> Result<Plan, Failure> {
         p.numeric_g = args.numeric_g || cfg.numeric_g.unwrap_or(false);
         p.bracket_changes = !(args.no_brackets || cfg.no_brackets.unwrap_or(false));
         p.secant_steps = args.secant || cfg.secant.unwrap_or(false);
+        // `--secant` is a variant of the reference protocol (FIRE trials,
+        // regula falsi steps); alone it keeps meaning what it always did.
         match args.protocol.as_deref().or(cfg.protocol.as_deref()) {
-            Some("newton") => p.mode = jamrec::protocol::ProtocolMode::Newton,
-            None | Some("reference") => p.mode = jamrec::protocol::ProtocolMode::Reference,
+            Some("newton") if p.secant_steps => {
+                return Err(Failure::input(anyhow::anyhow!(
+                    "--secant is a variant of --protocol reference (the Newton protocol steps by B)"
+                )));
+            }
+            None if p.secant_steps => p.mode = jamrec::protocol::ProtocolMode::Reference,
+            None | Some("newton") => p.mode = jamrec::protocol::ProtocolMode::Newton,
+            Some("reference") => p.mode = jamrec::protocol::ProtocolMode::Reference,
             Some(other) => {
                 return Err(Failure::input(anyhow::anyhow!(
                     "protocol must be newton or reference, got {other:?}"
