@@ -9,10 +9,13 @@
 //! defaults of `jamrec run`, bracketing on) into memory; reported per
 //! protocol: wall time, force evaluations (FIRE iterations plus Newton's
 //! force calls) and Hessian factorizations per accepted state; and for the
-//! pair: the ladder states whose backbone networks agree, up to the first
-//! jump change or window miss of either (after it the minimum reached may
-//! depend on the path), the contact changes with the same pairs and kinds
-//! there, and whether every Newton P* lies inside the reference bracket.
+//! pair, up to the first change of either that is not a point change (a
+//! jump or a rattler contact) or the first window miss (after it the
+//! minimum reached may depend on the path): the ladder states whose
+//! networks agree, whether the changes have the same pairs, and whether
+//! every exact P* lies inside the reference bracket; then how many ladder
+//! networks agree over the whole trajectory, the point and other changes of
+//! each, and their ensemble means with standard errors.
 
 use std::time::Instant;
 
@@ -26,6 +29,8 @@ struct Outcome {
     end: msg::RunEnd,
     ladder: Vec<(Vec<u32>, Vec<u32>, bool)>,
     changes: Vec<msg::ContactChange>,
+    /// G of the ladder states, in ladder order.
+    g: Vec<f64>,
 }
 
 fn run<const D: usize>(params: &RunParams) -> Outcome {
@@ -36,6 +41,7 @@ fn run<const D: usize>(params: &RunParams) -> Outcome {
     let msgs = sink.into_messages();
     let mut ladder = Vec::new();
     let mut changes = Vec::new();
+    let mut g = Vec::new();
     let mut end = None;
     for m in msgs {
         match m {
@@ -43,6 +49,7 @@ fn run<const D: usize>(params: &RunParams) -> Outcome {
                 ladder.push((s.contact_i, s.contact_j, s.window_missed));
             }
             Message::Change(c) => changes.push(c),
+            Message::Moduli(m) if m.phase == msg::Phase::Ladder as i32 => g.push(m.g),
             Message::End(e) => end = Some(e),
             _ => {}
         }
@@ -53,15 +60,17 @@ fn run<const D: usize>(params: &RunParams) -> Outcome {
         end: end.expect("run end"),
         ladder,
         changes,
+        g,
     }
 }
 
-/// A change is a jump when the bracket ended on a jump of P(phi) (its
-/// history records a phi jump of a few ulps with a finite width in P).
-fn is_jump(c: &msg::ContactChange) -> bool {
-    c.history_phi_jump
-        .last()
-        .is_some_and(|&j| j < 1e-13 && c.relative_width > 1e-4)
+/// A point change: exactly one contact formed or opened, no rattler joined
+/// or left the backbone. Anything else is a jump or a rattler contact, after
+/// which the minimum reached can depend on the path.
+fn is_point(c: &msg::ContactChange) -> bool {
+    c.added_i.len() + c.removed_i.len() == 1
+        && c.rattlers_entered.is_empty()
+        && c.rattlers_left.is_empty()
 }
 
 fn pairs(c: &msg::ContactChange) -> (Vec<(u32, u32)>, Vec<(u32, u32)>) {
@@ -93,12 +102,19 @@ fn main() {
         .parse()
         .expect("--per-decade");
     println!(
-        "| d | N | alpha | seed | ref s | newton s | speed-up | ref evals/state | newton evals/state | newton fact/state | networks agree | changes agree | P* inside |"
+        "| d | N | alpha | seed | ref s | newton s | speed-up | ref evals/state | newton evals/state | newton fact/state | networks agree before the first jump | same changes (how many) | P* inside | networks agree, all states | ref point/all changes | newton point/all changes |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut tot = [0.0f64; 2];
+    let mut totals = Vec::new();
+    // Per target index of one (N, alpha) group: G of every trajectory,
+    // reference and Newton.
+    let mut gs: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
+    let mut targets = Vec::new();
+    let mut g_tables = Vec::new();
     for &n in &sizes {
         for &alpha in &alphas {
+            gs.clear();
             for seed in 1..=seeds {
                 let mut p = RunParams::new(dim, n, alpha, seed);
                 p.protocol.pressure_max = p_max;
@@ -114,71 +130,75 @@ fn main() {
                 };
                 tot[0] += a.secs;
                 tot[1] += b.secs;
-                // Ladder states up to the first jump or window miss of either.
-                let first_jump = |o: &Outcome| {
-                    let by_change = o
-                        .changes
-                        .iter()
-                        .filter(|c| is_jump(c))
-                        .map(|c| c.from_state_index as usize)
-                        .min()
-                        .unwrap_or(usize::MAX);
-                    let by_miss = o.ladder.iter().position(|s| s.2).unwrap_or(usize::MAX);
-                    by_change.min(by_miss)
+                // Up to the first change of either that is not a point change
+                // (a jump or a rattler contact), or the first window miss.
+                let first = |o: &Outcome| o.changes.iter().position(|c| !is_point(c));
+                let horizon_changes = first(&a)
+                    .unwrap_or(a.changes.len())
+                    .min(first(&b).unwrap_or(b.changes.len()));
+                let from_state = |o: &Outcome| {
+                    o.changes
+                        .get(horizon_changes)
+                        .map_or(usize::MAX, |c| c.from_state_index as usize)
                 };
-                let horizon = first_jump(&a)
-                    .min(first_jump(&b))
-                    .min(a.states)
-                    .min(b.states);
-                let agree = (0..=horizon.min(a.states.min(b.states).saturating_sub(1)))
-                    .take_while(|&k| {
-                        a.ladder[k].0 == b.ladder[k].0 && a.ladder[k].1 == b.ladder[k].1
-                    })
+                let by_miss = |o: &Outcome| o.ladder.iter().position(|s| s.2).unwrap_or(usize::MAX);
+                let horizon = from_state(&a)
+                    .min(from_state(&b))
+                    .min(by_miss(&a))
+                    .min(by_miss(&b))
+                    .min(a.states.min(b.states).saturating_sub(1));
+                let before_jump = (0..=horizon)
+                    .filter(|&k| a.ladder[k].0 == b.ladder[k].0 && a.ladder[k].1 == b.ladder[k].1)
                     .count();
-                let ca: Vec<_> = a
-                    .changes
-                    .iter()
-                    .filter(|c| (c.to_state_index as usize) <= horizon)
-                    .collect();
-                let cb: Vec<_> = b
-                    .changes
-                    .iter()
-                    .filter(|c| (c.to_state_index as usize) <= horizon)
-                    .collect();
-                let same_changes = ca.len() == cb.len()
-                    && ca
-                        .iter()
-                        .zip(&cb)
-                        .all(|(x, y)| pairs(x) == pairs(y) && is_jump(x) == is_jump(y));
+                let all_states = a.states.min(b.states);
+                let overall = (0..all_states)
+                    .filter(|&k| a.ladder[k].0 == b.ladder[k].0 && a.ladder[k].1 == b.ladder[k].1)
+                    .count();
+                let ca: Vec<_> = a.changes.iter().take(horizon_changes).collect();
+                let cb: Vec<_> = b.changes.iter().take(horizon_changes).collect();
+                let same_changes = ca.iter().zip(&cb).all(|(x, y)| pairs(x) == pairs(y));
+                // Every exact P* (the Newton lower end) inside the reference
+                // bracket [lower, upper], to P's rounding.
                 let inside = ca.iter().zip(&cb).all(|(x, y)| {
                     let (lo, hi) = (
                         x.lower.as_ref().map_or(0.0, |s| s.pressure),
                         x.upper.as_ref().map_or(0.0, |s| s.pressure),
                     );
-                    let (plo, phi) = (
-                        y.lower.as_ref().map_or(0.0, |s| s.pressure),
-                        y.upper.as_ref().map_or(0.0, |s| s.pressure),
-                    );
-                    // The two brackets overlap: the change lies in both.
-                    plo <= hi && phi >= lo
+                    let star = y.pressure_star;
+                    star >= lo * (1.0 - 1e-9) && star <= hi * (1.0 + 1e-9)
                 });
+                let points = |o: &Outcome| o.changes.iter().filter(|c| is_point(c)).count();
+                totals.push((a.changes.len(), points(&a), b.changes.len(), points(&b)));
+                if gs.len() < a.g.len().min(b.g.len()) {
+                    gs.resize(a.g.len().min(b.g.len()), (Vec::new(), Vec::new()));
+                }
+                for (k, slot) in gs.iter_mut().enumerate() {
+                    if let (Some(x), Some(y)) = (a.g.get(k), b.g.get(k)) {
+                        slot.0.push(*x);
+                        slot.1.push(*y);
+                    }
+                }
+                targets = p.protocol.targets();
                 let per = |o: &Outcome, v: u64| v as f64 / o.states.max(1) as f64;
                 println!(
-                    "| {dim} | {n} | {alpha} | {seed} | {:.2} | {:.2} | {:.1}x | {:.0} | {:.0} | {:.1} | {agree}/{} | {} ({}/{}) | {} |",
+                    "| {dim} | {n} | {alpha} | {seed} | {:.2} | {:.2} | {:.1}x | {:.0} | {:.0} | {:.1} | {before_jump}/{} | {} ({}) | {} | {overall}/{all_states} | {}/{} | {}/{} |",
                     a.secs,
                     b.secs,
                     a.secs / b.secs,
                     per(&a, a.end.force_evaluations.max(a.end.fire_iterations)),
                     per(&b, b.end.force_evaluations),
                     per(&b, b.end.factorizations),
-                    horizon.min(a.states).min(b.states)
-                        + usize::from(horizon < a.states.min(b.states)),
+                    horizon + 1,
                     if same_changes { "yes" } else { "no" },
-                    ca.len(),
-                    cb.len(),
+                    horizon_changes,
                     if inside { "yes" } else { "no" },
+                    points(&a),
+                    a.changes.len(),
+                    points(&b),
+                    b.changes.len(),
                 );
             }
+            g_tables.push((n, alpha, targets.clone(), gs.clone()));
         }
     }
     println!(
@@ -186,5 +206,41 @@ fn main() {
         tot[0],
         tot[1],
         tot[0] / tot[1]
+    );
+    // Ensemble statistics of the changes: mean and standard error per
+    // trajectory of the point and the other changes.
+    let stat = |f: &dyn Fn(&(usize, usize, usize, usize)) -> f64| {
+        let n = totals.len() as f64;
+        let m = totals.iter().map(f).sum::<f64>() / n;
+        let v = totals.iter().map(|t| (f(t) - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
+        (m, (v / n).sqrt())
+    };
+    let (rp, rps) = stat(&|t| t.1 as f64);
+    let (rj, rjs) = stat(&|t| (t.0 - t.1) as f64);
+    let (np, nps) = stat(&|t| t.3 as f64);
+    let (nj, njs) = stat(&|t| (t.2 - t.3) as f64);
+    let mean_se = |v: &[f64]| {
+        let n = v.len() as f64;
+        let m = v.iter().sum::<f64>() / n;
+        let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
+        (m, (var / n).sqrt())
+    };
+    println!(
+        "\n| N | alpha | P_t | mean G reference | mean G newton | difference / combined s.e. |"
+    );
+    println!("|---|---|---|---|---|---|");
+    for (n, alpha, targets, gs) in &g_tables {
+        for (k, (r, nw)) in gs.iter().enumerate().step_by(5) {
+            let ((mr, sr), (mn, sn)) = (mean_se(r), mean_se(nw));
+            let z = (mn - mr) / (sr * sr + sn * sn).sqrt().max(f64::MIN_POSITIVE);
+            println!(
+                "| {n} | {alpha} | {:.2e} | {mr:.5e} +- {sr:.1e} | {mn:.5e} +- {sn:.1e} | {z:.2} |",
+                targets.get(k).copied().unwrap_or(f64::NAN)
+            );
+        }
+    }
+    println!(
+        "changes per trajectory: reference {rp:.2} +- {rps:.2} point, {rj:.2} +- {rjs:.2} other; \
+         newton {np:.2} +- {nps:.2} point, {nj:.2} +- {njs:.2} other"
     );
 }

@@ -97,30 +97,33 @@ fn shard_from(args: &StudyArgs) -> Result<Option<Shard>, Failure> {
 
 /// Cost model of one trajectory on this machine, from the measurements in
 /// the README (see the constants in the body), scaled by the number of
-/// targets. alpha > 2 gets a factor 2 and 3D none: those are
-/// guesses until measured, and the plan labels every row `model`. Finished
+/// targets. 3D gets no factor of its own: a guess until measured, and the
+/// plan labels every row `model`. Finished
 /// recordings in the study directory replace the model by their own mean
 /// wall time per (d, N, alpha) (`measured`).
 fn model_secs(p: &RunParams) -> f64 {
     let decades = (p.protocol.pressure_max / p.protocol.pressure_min).log10() / 5.0;
-    let alpha = if p.alpha > 2.0 { 2.0 } else { 1.0 };
-    // Per default ladder (5 decades, 10 per decade), 2D alpha = 2, on the
-    // 2-core machine of the README: the Newton protocol 1.2 s at N = 32 and
-    // 5.2 s at N = 64 (`t ~ (N/32)^2.1`, the sparse factorizations); the
-    // reference protocol 35 s at N = 32 (`cargo bench --bench protocols`),
-    // with the seed's exponent 1.6; the secant variant 3.8x faster than it.
+    let soft = p.alpha > 2.0;
+    // Per default ladder (5 decades, 10 per decade), 2D, from
+    // `cargo bench --bench protocols` on the README's 2-core machine (means
+    // over seeds): the Newton protocol 2.1 s at N = 32 and 40 s at N = 128
+    // (t ~ (N/32)^2.1), alpha = 2.5 1.1x alpha = 2; the reference protocol
+    // 39 s and 520 s (t ~ (N/32)^1.9), alpha = 2.5 1.75x; the secant variant
+    // 3.8x faster than the reference.
     let per_ladder = match p.protocol.mode {
-        jamrec::protocol::ProtocolMode::Newton => 1.2 * (p.n as f64 / 32.0).powf(2.1),
+        jamrec::protocol::ProtocolMode::Newton => {
+            2.1 * (p.n as f64 / 32.0).powf(2.1) * if soft { 1.1 } else { 1.0 }
+        }
         jamrec::protocol::ProtocolMode::Reference => {
             let secant = if p.protocol.secant_steps {
                 1.0 / 3.8
             } else {
                 1.0
             };
-            35.0 * (p.n as f64 / 32.0).powf(1.6) * secant
+            39.0 * (p.n as f64 / 32.0).powf(1.9) * secant * if soft { 1.75 } else { 1.0 }
         }
     };
-    per_ladder * decades * alpha * f64::from(p.protocol.per_decade) / 10.0
+    per_ladder * decades * f64::from(p.protocol.per_decade) / 10.0
 }
 
 fn plan(jobs: &[Job], shard: Option<Shard>) -> String {
