@@ -20,24 +20,9 @@
 use jamrec::elastic::{ModuliParams, NewtonParams, NewtonStatus, analytic_moduli, newton_polish};
 use jamrec::energy::{ForceField, Observables, PowerLaw};
 use jamrec::msg;
-use jamrec::protocol::{ProtocolMode, RunParams, run_trajectory};
+use jamrec::protocol::{ProtocolMode, RunParams, packing_from_state, run_trajectory};
 use jamrec::record::{MemorySink, Message};
-use jamrec::space::{NeighborParams, Packing, SimBox, Vector};
-
-fn packing_of(s: &msg::PackingState) -> Packing<2> {
-    Packing {
-        positions: s
-            .positions
-            .chunks(2)
-            .map(Vector::<2>::from_column_slice)
-            .collect(),
-        diameters: s.diameters.clone(),
-        sim_box: SimBox {
-            box_len: s.box_len,
-            strain: s.strain,
-        },
-    }
-}
+use jamrec::space::{NeighborParams, Packing};
 
 /// G of `p` followed along its family to `phi` (None if Newton leaves it).
 fn g_at(p: &Packing<2>, phi: f64, field: &mut ForceField<2>) -> Option<f64> {
@@ -130,7 +115,7 @@ fn main() {
                 if !point || lo.minimizer_status != newton || up.minimizer_status != newton {
                     continue;
                 }
-                let (pl, pu) = (packing_of(lo), packing_of(up));
+                let (pl, pu) = (packing_from_state::<2>(lo), packing_from_state::<2>(up));
                 for (k, &d) in deltas.iter().enumerate() {
                     let gl = g_at(&pl, lo.phi * (1.0 - d), &mut field);
                     let gu = g_at(&pu, up.phi * (1.0 + d), &mut field);

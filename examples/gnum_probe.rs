@@ -3,7 +3,7 @@ use jamrec::energy::{ForceField, Observables, PowerLaw};
 use jamrec::minimize::{FireParams, minimize};
 use jamrec::protocol::{RunParams, run_trajectory};
 use jamrec::record::{MemorySink, Message};
-use jamrec::space::{NeighborParams, Packing, SimBox, Vector};
+use jamrec::space::NeighborParams;
 
 fn main() {
     for seed in [5u64, 6, 7] {
@@ -24,18 +24,8 @@ fn main() {
                 }
             })
             .unwrap();
-        let p = Packing::<2> {
-            positions: s
-                .positions
-                .chunks(2)
-                .map(Vector::<2>::from_column_slice)
-                .collect(),
-            diameters: s.diameters.clone(),
-            sim_box: SimBox {
-                box_len: s.box_len,
-                strain: 0.0,
-            },
-        };
+        let mut p = jamrec::protocol::packing_from_state::<2>(&s);
+        p.sim_box.strain = 0.0;
         let mut ff =
             ForceField::<2>::new(PowerLaw::new(2.0).unwrap(), 1.4, NeighborParams::default());
         let obs = Observables::measure(&p, &mut ff);

@@ -60,6 +60,24 @@ pub fn step_message<const D: usize>(t: &Trial<D>, l: StepLabel) -> msg::Compress
     }
 }
 
+/// The packing a `PackingState` records (the inverse of [`packing_state`]'s
+/// positions, diameters and box). The caller checks `s.dim == D`.
+#[must_use]
+pub fn packing_from_state<const D: usize>(s: &msg::PackingState) -> Packing<D> {
+    Packing {
+        positions: s
+            .positions
+            .chunks(D)
+            .map(Vector::<D>::from_column_slice)
+            .collect(),
+        diameters: s.diameters.clone(),
+        sim_box: crate::space::SimBox {
+            box_len: s.box_len,
+            strain: s.strain,
+        },
+    }
+}
+
 /// `x`, or 0 when it is not finite: the soft-spot fields record "not
 /// computed" (no factorizable Hessian) and "none" (no gap, no predicted
 /// event) as 0, since JSON has no NaN or infinity and the JSON Lines copy

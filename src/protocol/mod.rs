@@ -14,6 +14,7 @@ mod trial;
 
 pub use context::Counters;
 pub use error::ProtocolError;
+pub use messages::packing_from_state;
 pub use params::{ProtocolMode, ProtocolParams, RunParams};
 pub use resume::{ResumePoint, params_from_header, resume_point};
 pub use run::{RunSummary, StateRow, resume_trajectory, run_trajectory};

@@ -19,7 +19,7 @@ use crate::energy::{ForceField, PowerLaw};
 use crate::minimize::{FireParams, FireReport, MinimizerStatus};
 use crate::msg;
 use crate::record::Message;
-use crate::space::{NeighborParams, Packing, SimBox, Vector};
+use crate::space::NeighborParams;
 
 /// The state of a trajectory after processing accepted state `k`.
 #[derive(Clone, Debug)]
@@ -266,18 +266,7 @@ pub fn resume_point<const D: usize>(
             "state {k} does not match the header's dimension and particle count"
         )));
     }
-    let packing = Packing::<D> {
-        positions: s
-            .positions
-            .chunks(D)
-            .map(Vector::<D>::from_column_slice)
-            .collect(),
-        diameters: s.diameters.clone(),
-        sim_box: SimBox {
-            box_len: s.box_len,
-            strain: s.strain,
-        },
-    };
+    let packing = super::messages::packing_from_state::<D>(s);
     let potential = PowerLaw::new(params.alpha).ok_or_else(|| bad("alpha"))?;
     let mut field =
         ForceField::<D>::new(potential, packing.max_diameter(), NeighborParams::default());

@@ -17,7 +17,7 @@ use rand::SeedableRng;
 use super::bracket::{Anchored, bracket_interval};
 use super::compress::{Aim, Reached, Search, predicted_dphi, reach_target, secant};
 use super::context::{Context, Counters};
-use super::messages::{StateLabel, displacement_field, status_code};
+use super::messages::{StateLabel, StepLabel, displacement_field, step_message};
 use super::resume::ResumePoint;
 use super::{ProtocolError, ProtocolMode, RunParams, Trial};
 use crate::energy::{ForceField, PowerLaw};
@@ -260,26 +260,17 @@ fn relaxed_step<const D: usize>(
     phase: msg::Phase,
 ) -> Result<(), ProtocolError> {
     let step = ctx.next_step();
-    ctx.emit(msg::CompressionStep {
-        step,
-        phase: phase as i32,
-        target_index: 0,
-        pressure_target: 0.0,
-        phi: t.phi(),
-        dphi: 0.0,
-        pressure: t.pressure(),
-        energy: t.obs.energy,
-        outcome: msg::StepOutcome::Relaxed as i32,
-        minimizer_status: status_code(t.report.status),
-        fire_iterations: t.report.iterations,
-        mean_force_sq: t.report.mean_force_sq,
-        n_contacts_all: t.obs.contacts.len() as u32,
-        box_len: t.packing.sim_box.box_len,
-        newton_steps: t.newton_steps,
-        factorizations: t.factorizations,
-        max_force_ratio: t.balance.max_force_ratio,
-        force_evaluations: t.force_evaluations,
-    })
+    ctx.emit(step_message(
+        t,
+        StepLabel {
+            step,
+            phase,
+            target_index: 0,
+            pressure_target: 0.0,
+            dphi: 0.0,
+            outcome: msg::StepOutcome::Relaxed,
+        },
+    ))
 }
 
 /// The accepted state of a search: on a jump over the window, the state above
