@@ -17,7 +17,7 @@ use jamrec::minimize::{FireParams, minimize};
 use jamrec::msg;
 use jamrec::protocol::{ProtocolMode, RunParams, run_trajectory};
 use jamrec::record::{MemorySink, Message};
-use jamrec::space::{Packing, SimBox, Vector};
+use jamrec::space::{Packing, Vector};
 
 /// Net forces by a brute-force O(N^2) sum over all pairs with the Lees-Edwards
 /// minimum image written out here, independent of the neighbour list and the
@@ -84,18 +84,7 @@ fn run<const D: usize>(params: &RunParams) -> Vec<Message> {
 }
 
 fn packing_of<const D: usize>(s: &msg::PackingState) -> Packing<D> {
-    Packing {
-        positions: s
-            .positions
-            .chunks(D)
-            .map(Vector::<D>::from_column_slice)
-            .collect(),
-        diameters: s.diameters.clone(),
-        sim_box: SimBox {
-            box_len: s.box_len,
-            strain: s.strain,
-        },
-    }
+    jamrec::protocol::packing_from_state::<D>(s)
 }
 
 fn ladder_states(msgs: &[Message]) -> Vec<&msg::PackingState> {
