@@ -72,10 +72,20 @@ impl<'a, const D: usize> Context<'a, D> {
         }
     }
 
-    fn count_newton(&mut self, r: &NewtonReport) {
+    /// Newton's method on `packing` in place, counted; `tally` (steps,
+    /// factorizations) accumulates this trial's share.
+    pub(super) fn newton(
+        &mut self,
+        packing: &mut Packing<D>,
+        tally: &mut (u32, u32),
+    ) -> NewtonReport {
+        let r = newton_polish(packing, &mut self.field, &self.params.newton);
         self.counters.newton_steps += u64::from(r.steps);
         self.counters.factorizations += u64::from(r.factorizations);
         self.counters.force_evaluations += r.force_evals;
+        tally.0 += r.steps;
+        tally.1 += r.factorizations;
+        r
     }
 
     fn count_fire(&mut self, r: &FireReport) {
@@ -106,22 +116,17 @@ impl<'a, const D: usize> Context<'a, D> {
         let t0 = Instant::now();
         self.counters.minimizations += 1;
         let evals0 = self.counters.force_evaluations;
-        let newton = self.params.newton;
-        let mut steps = 0u32;
-        let mut factorizations = 0u32;
+        let mut tally = (0u32, 0u32);
         if warm {
             let mut p = packing.clone();
-            let r = newton_polish(&mut p, &mut self.field, &newton);
-            self.count_newton(&r);
-            steps += r.steps;
-            factorizations += r.factorizations;
+            let r = self.newton(&mut p, &mut tally);
             if r.status == NewtonStatus::Converged {
                 self.counters.newton_only += 1;
                 return Ok(self.finish(
                     p,
                     0,
                     MinimizerStatus::Newton,
-                    (steps, factorizations, evals0),
+                    (tally.0, tally.1, evals0),
                     t0,
                 ));
             }
@@ -136,26 +141,17 @@ impl<'a, const D: usize> Context<'a, D> {
             status,
             MinimizerStatus::Unjammed | MinimizerStatus::IterationCap
         ) {
-            return Ok(self.finish(
-                packing,
-                iterations,
-                status,
-                (steps, factorizations, evals0),
-                t0,
-            ));
+            return Ok(self.finish(packing, iterations, status, (tally.0, tally.1, evals0), t0));
         }
         for round in 0..2 {
             let mut p = packing.clone();
-            let r = newton_polish(&mut p, &mut self.field, &newton);
-            self.count_newton(&r);
-            steps += r.steps;
-            factorizations += r.factorizations;
+            let r = self.newton(&mut p, &mut tally);
             if r.status == NewtonStatus::Converged {
                 return Ok(self.finish(
                     p,
                     iterations,
                     MinimizerStatus::Newton,
-                    (steps, factorizations, evals0),
+                    (tally.0, tally.1, evals0),
                     t0,
                 ));
             }
@@ -170,13 +166,7 @@ impl<'a, const D: usize> Context<'a, D> {
             iterations += fr.iterations;
             status = fr.status;
         }
-        Ok(self.finish(
-            packing,
-            iterations,
-            status,
-            (steps, factorizations, evals0),
-            t0,
-        ))
+        Ok(self.finish(packing, iterations, status, (tally.0, tally.1, evals0), t0))
     }
 
     fn finish(

@@ -29,7 +29,7 @@ use super::bracket::Anchored;
 use super::context::Context;
 use super::messages::{StepLabel, displacements, max_norm_backbone, step_message};
 use super::{ProtocolError, Trial};
-use crate::elastic::{NewtonStatus, newton_polish};
+use crate::elastic::NewtonStatus;
 use crate::msg;
 
 /// Target width of a located change, in ulps of phi.
@@ -157,7 +157,6 @@ pub fn refine_in_phi<const D: usize>(
     let net_a = ctx.bracket_network(&a.trial);
     let mut out = Refinement::default();
     record(&mut out, a, b);
-    let newton = ctx.params.newton;
     let ulps = REFINE_ULPS * f64::EPSILON;
     // Upper bound in phi: Newton on `N_a` is known to fail there (or `b`).
     let mut phi_hi = b.trial.phi();
@@ -209,10 +208,7 @@ pub fn refine_in_phi<const D: usize>(
                 }
             }
             ctx.counters.minimizations += 1;
-            let r = newton_polish(&mut q, &mut ctx.field, &newton);
-            ctx.counters.newton_steps += u64::from(r.steps);
-            ctx.counters.factorizations += u64::from(r.factorizations);
-            ctx.counters.force_evaluations += r.force_evals;
+            let r = ctx.newton(&mut q, &mut (0, 0));
             let status = if r.status == NewtonStatus::Converged {
                 crate::minimize::MinimizerStatus::Newton
             } else {
