@@ -13,21 +13,104 @@
 //! jump or a rattler contact) or the first window miss (after it the
 //! minimum reached may depend on the path): the ladder states whose
 //! networks agree, whether the changes have the same pairs, and whether
-//! every exact P* lies inside the reference bracket; then how many ladder
+//! every exact P* lies inside the reference bracket, and whether the
+//! positions agree (the Newton state followed along its family to the
+//! reference state's phi, mean displacement removed, within
+//! max(1e-9 sigma_s, 10x the reference state's own residual M^+ F)); then how many ladder
 //! networks agree over the whole trajectory, the point and other changes of
 //! each, and their ensemble means with standard errors.
 
 use std::time::Instant;
 
+use jamrec::elastic::{
+    Backbone, NewtonParams, NewtonStatus, PinnedFactor, family_tangent, newton_polish,
+    project_out_translations,
+};
+use jamrec::energy::{ForceField, Observables, PowerLaw};
 use jamrec::msg;
-use jamrec::protocol::{ProtocolMode, RunParams, run_trajectory};
+use jamrec::protocol::{ProtocolMode, RunParams, packing_from_state, run_trajectory};
 use jamrec::record::{MemorySink, Message};
+use jamrec::space::{NeighborParams, Packing, Vector};
+
+/// Largest backbone norm of `v` after removing its mean over the backbone.
+fn max_backbone_norm<const D: usize>(mut v: Vec<Vector<D>>, rattler: &[bool]) -> f64 {
+    project_out_translations(&mut v, rattler);
+    v.iter()
+        .zip(rattler)
+        .filter(|(_, r)| !**r)
+        .map(|(x, _)| x.norm())
+        .fold(0.0, f64::max)
+}
+
+/// The Newton state `newton` followed along its family (predictor: the
+/// affine step plus the tangent's non-affine part; corrector: Newton's
+/// method on its network) to the reference state's phi, against the
+/// reference state: the largest backbone deviation of the positions with the
+/// mean displacement removed, and the tolerance max(1e-9 sigma_s, 10 |M^+ F|)
+/// with `M^+ F` the reference state's own residual (its distance from its
+/// exact minimum, the pinned-Hessian solve of its net forces). `None` when
+/// the family cannot be followed (no factorizable Hessian, Newton fails).
+fn positions_agree<const D: usize>(
+    reference: &msg::PackingState,
+    newton: &msg::PackingState,
+    alpha: f64,
+) -> Option<(f64, f64)> {
+    let potential = PowerLaw::new(alpha)?;
+    let r: Packing<D> = packing_from_state(reference);
+    let p: Packing<D> = packing_from_state(newton);
+    let mut field = ForceField::new(potential, p.max_diameter(), NeighborParams::default());
+    let obs = Observables::measure(&p, &mut field);
+    let bb = Backbone::new(&obs, p.sim_box.volume());
+    let tangent = family_tangent(&p, &bb, &PinnedFactor::new(&bb).ok()?);
+    let mut q = p.clone();
+    q.scale_to_phi(r.phi());
+    let shift = (r.phi() / p.phi()).ln() / D as f64 * (q.sim_box.box_len / p.sim_box.box_len);
+    for (x, u) in q.positions.iter_mut().zip(&tangent.nonaffine) {
+        *x -= *u * shift;
+    }
+    let report = newton_polish(&mut q, &mut field, &NewtonParams::default());
+    if report.status != NewtonStatus::Converged {
+        return None;
+    }
+    // The reference state's residual step M^+ F (rattlers carry no force).
+    let obs_r = Observables::measure(&r, &mut field);
+    let bb_r = Backbone::new(&obs_r, r.sim_box.volume());
+    let mut forces = vec![Vector::<D>::zeros(); r.len()];
+    field.energy_forces(&r, &mut forces);
+    for (f, &rat) in forces.iter_mut().zip(&obs_r.rattler) {
+        if rat {
+            *f = Vector::<D>::zeros();
+        }
+    }
+    let residual = max_backbone_norm(
+        PinnedFactor::new(&bb_r).ok()?.solve(&forces),
+        &obs_r.rattler,
+    );
+    let rattler: Vec<bool> = obs_r
+        .rattler
+        .iter()
+        .zip(&obs.rattler)
+        .map(|(a, b)| *a || *b)
+        .collect();
+    let diff: Vec<Vector<D>> = r
+        .positions
+        .iter()
+        .zip(&q.positions)
+        .map(|(a, b)| r.sim_box.min_image(*a - *b))
+        .collect();
+    Some((
+        max_backbone_norm(diff, &rattler),
+        (10.0 * residual).max(1e-9),
+    ))
+}
 
 struct Outcome {
     secs: f64,
     states: usize,
     end: msg::RunEnd,
     ladder: Vec<(Vec<u32>, Vec<u32>, bool)>,
+    /// The ladder states themselves (positions, for the comparison).
+    states_msgs: Vec<msg::PackingState>,
     changes: Vec<msg::ContactChange>,
     /// G of the ladder states, in ladder order.
     g: Vec<f64>,
@@ -40,13 +123,15 @@ fn run<const D: usize>(params: &RunParams) -> Outcome {
     let secs = t0.elapsed().as_secs_f64();
     let msgs = sink.into_messages();
     let mut ladder = Vec::new();
+    let mut states_msgs = Vec::new();
     let mut changes = Vec::new();
     let mut g = Vec::new();
     let mut end = None;
     for m in msgs {
         match m {
             Message::State(s) if s.phase == msg::Phase::Ladder as i32 => {
-                ladder.push((s.contact_i, s.contact_j, s.window_missed));
+                ladder.push((s.contact_i.clone(), s.contact_j.clone(), s.window_missed));
+                states_msgs.push(s);
             }
             Message::Change(c) => changes.push(c),
             Message::Moduli(m) if m.phase == msg::Phase::Ladder as i32 => g.push(m.g),
@@ -59,6 +144,7 @@ fn run<const D: usize>(params: &RunParams) -> Outcome {
         states: ladder.len(),
         end: end.expect("run end"),
         ladder,
+        states_msgs,
         changes,
         g,
     }
@@ -102,9 +188,9 @@ fn main() {
         .parse()
         .expect("--per-decade");
     println!(
-        "| d | N | alpha | seed | ref s | newton s | speed-up | ref evals/state | newton evals/state | newton fact/state | networks agree before the first jump | same changes (how many) | P* inside | networks agree, all states | ref point/all changes | newton point/all changes |"
+        "| d | N | alpha | seed | ref s | newton s | speed-up | ref evals/state | newton evals/state | newton fact/state | networks agree before the first jump | positions agree (worst deviation / tolerance) | same changes (how many) | P* inside | networks agree, all states | ref point/all changes | newton point/all changes |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut tot = [0.0f64; 2];
     let mut totals = Vec::new();
     // Per target index of one (N, alpha) group: G of every trajectory,
@@ -150,6 +236,28 @@ fn main() {
                 let before_jump = (0..=horizon)
                     .filter(|&k| a.ladder[k].0 == b.ladder[k].0 && a.ladder[k].1 == b.ladder[k].1)
                     .count();
+                // Positions of the agreeing states before the first jump.
+                let mut pos_ok = 0usize;
+                let mut pos_n = 0usize;
+                let mut worst = 0.0f64;
+                for k in 0..=horizon {
+                    if a.ladder[k].0 != b.ladder[k].0 || a.ladder[k].1 != b.ladder[k].1 {
+                        continue;
+                    }
+                    let (sa, sb) = (&a.states_msgs[k], &b.states_msgs[k]);
+                    let cmp = if dim == 2 {
+                        positions_agree::<2>(sa, sb, alpha)
+                    } else {
+                        positions_agree::<3>(sa, sb, alpha)
+                    };
+                    pos_n += 1;
+                    if let Some((dev, tol)) = cmp {
+                        pos_ok += usize::from(dev <= tol);
+                        worst = worst.max(dev / tol);
+                    } else {
+                        worst = f64::INFINITY;
+                    }
+                }
                 let all_states = a.states.min(b.states);
                 let overall = (0..all_states)
                     .filter(|&k| a.ladder[k].0 == b.ladder[k].0 && a.ladder[k].1 == b.ladder[k].1)
@@ -181,7 +289,7 @@ fn main() {
                 targets = p.protocol.targets();
                 let per = |o: &Outcome, v: u64| v as f64 / o.states.max(1) as f64;
                 println!(
-                    "| {dim} | {n} | {alpha} | {seed} | {:.2} | {:.2} | {:.1}x | {:.0} | {:.0} | {:.1} | {before_jump}/{} | {} ({}) | {} | {overall}/{all_states} | {}/{} | {}/{} |",
+                    "| {dim} | {n} | {alpha} | {seed} | {:.2} | {:.2} | {:.1}x | {:.0} | {:.0} | {:.1} | {before_jump}/{} | {pos_ok}/{pos_n} ({worst:.2}) | {} ({}) | {} | {overall}/{all_states} | {}/{} | {}/{} |",
                     a.secs,
                     b.secs,
                     a.secs / b.secs,

@@ -558,3 +558,128 @@ fn newton_protocol_crosses_instabilities_without_ping_pong_or_step_caps() {
     eprintln!("{} changes, capped {capped:?}", all.len());
     assert!(capped.len() <= 2, "capped {capped:?} of {}", all.len());
 }
+
+/// An L1_2 (Cu3Au) crystal of 3 x 3 x 3 cells with lattice constant `a`:
+/// 27 A spheres (diameter 1, indices 0..27) at the cube corners, 81 B
+/// spheres (diameter 0.72) at the face centres. A-B and B-B neighbours sit at
+/// `a / sqrt 2` (in contact for `a` near 1: overlaps 18 % and 2 %), the A-A
+/// next neighbours at `a`. Every site is a centre of inversion, so the net
+/// force on each sphere vanishes by symmetry and compression is affine; the
+/// 81 A-A gaps close together at `a = 1`, `phi* = V_particles / 27`. With
+/// the contacts of `a` in [0.99, 1.01] the crystal is stable for alpha 2 and
+/// 2.5 (lowest non-trivial Hessian eigenvalue above 0.05, checked here below
+/// with the library's and by a dense numpy diagonalisation when the case was
+/// built).
+fn l12_crystal(a: f64) -> Packing<3> {
+    let cells = 3usize;
+    let mut corners = Vec::new();
+    let mut faces = Vec::new();
+    for cx in 0..cells {
+        for cy in 0..cells {
+            for cz in 0..cells {
+                let c = Vector::<3>::new(cx as f64, cy as f64, cz as f64);
+                corners.push(c * a);
+                for half in [[0.5, 0.5, 0.0], [0.5, 0.0, 0.5], [0.0, 0.5, 0.5]] {
+                    faces.push((c + Vector::<3>::from(half)) * a);
+                }
+            }
+        }
+    }
+    let diameters: Vec<f64> = corners
+        .iter()
+        .map(|_| 1.0)
+        .chain(faces.iter().map(|_| 0.72))
+        .collect();
+    corners.extend(faces);
+    Packing {
+        positions: corners,
+        diameters,
+        sim_box: jamrec::space::SimBox::new(cells as f64 * a),
+    }
+}
+
+#[test]
+fn refinement_locates_a_crystals_gap_closing_phi_to_a_few_ulps() {
+    use jamrec::protocol::{Event, REFINE_ULPS, locate_change};
+    let eps = f64::EPSILON;
+    for alpha in [2.0, 2.5] {
+        let start = l12_crystal(1.01);
+        // phi* in closed form: the box side is 3 sigma_A when the A-A gaps
+        // close.
+        let unit = std::f64::consts::PI / 6.0;
+        let v_particles = 27.0 * unit * (1.0 + 3.0 * 0.72f64.powi(3));
+        let phi_star = v_particles / 27.0;
+        let phi_end = l12_crystal(0.995).phi();
+        let mut params = RunParams::new(3, 108, alpha, 1);
+        params.protocol.mode = ProtocolMode::Newton;
+        let located = locate_change(start.clone(), &params, phi_end)
+            .expect("locate")
+            .expect("the A-A contacts form below phi_end");
+        let (lo, hi) = (&located.lower, &located.upper);
+        // The starting state is the crystal itself: stable, affine, balanced.
+        let obs0 = Observables::measure(&start, &mut common::field(&start, alpha));
+        assert_eq!(
+            obs0.network().len(),
+            648,
+            "alpha {alpha}: A-B and B-B contacts"
+        );
+        let bb = Backbone::new(&obs0, start.sim_box.volume());
+        let pf = PinnedFactor::new(&bb).expect("the crystal's Hessian factors");
+        let (lambda, _, _) = lowest_eigenvalue(&bb, &pf, 300, 1e-12);
+        assert!(lambda > 0.05, "alpha {alpha}: lowest eigenvalue {lambda}");
+        // The two ends bracket phi* to a few ulps.
+        let (pa, pb) = (lo.phi(), hi.phi());
+        assert!(
+            pa < pb && (pb - pa) / phi_star <= (REFINE_ULPS + 1.0) * eps,
+            "alpha {alpha}: width {:.2} ulps",
+            (pb - pa) / phi_star / eps
+        );
+        // r = box / 3 is rounded a few times on the way: phi* to 16 ulps.
+        for (name, p) in [("lower", pa), ("upper", pb)] {
+            assert!(
+                ((p - phi_star) / phi_star).abs() <= 16.0 * eps,
+                "alpha {alpha}: {name} end {:.2} ulps from phi*",
+                (p - phi_star) / phi_star / eps
+            );
+        }
+        // Below: the 648 contacts; above: they and some of the A-A pairs
+        // (the 81 close within rounding of one another), nothing else.
+        let (na, nb) = (lo.network(), hi.network());
+        assert_eq!(na, obs0.network(), "alpha {alpha}: the lower network");
+        assert!(na.iter().all(|p| nb.binary_search(p).is_ok()));
+        let added: Vec<_> = nb.iter().filter(|p| na.binary_search(p).is_err()).collect();
+        assert!(
+            !added.is_empty() && added.len() <= 81,
+            "alpha {alpha}: {} added",
+            added.len()
+        );
+        assert!(
+            added.iter().all(|&&(i, j)| i < 27 && j < 27),
+            "alpha {alpha}: A-A pairs only"
+        );
+        if added.len() == 1 {
+            assert!(matches!(
+                located.refinement.event,
+                Some(Event::ContactFormed(..))
+            ));
+        }
+        // Both ends are Newton-converged, within 4 floors of force balance.
+        for t in [lo, hi] {
+            assert!(
+                t.balance.max_force_ratio <= 4.0 * t.balance.floor_ratio,
+                "alpha {alpha}: balance {:.3e} floor {:.3e}",
+                t.balance.max_force_ratio,
+                t.balance.floor_ratio
+            );
+        }
+        // Along an affine family the tangent predicts the root to second
+        // order: a handful of trials (a bisection from the start to 4 ulps
+        // would take 45), a few more where the 81 gaps, closing within
+        // rounding of one another, make Newton fail on either side.
+        assert!(
+            !located.refinement.capped && located.refinement.steps <= 12,
+            "alpha {alpha}: {} trials",
+            located.refinement.steps
+        );
+    }
+}

@@ -5,6 +5,7 @@ mod bracket;
 mod compress;
 mod context;
 mod error;
+mod locate;
 mod messages;
 mod params;
 mod refine;
@@ -14,8 +15,10 @@ mod trial;
 
 pub use context::Counters;
 pub use error::ProtocolError;
+pub use locate::{LocatedChange, locate_change};
 pub use messages::packing_from_state;
 pub use params::{ProtocolMode, ProtocolParams, RunParams};
+pub use refine::{Event, REFINE_ULPS, Refinement};
 pub use resume::{ResumePoint, params_from_header, resume_point};
 pub use run::{RunSummary, StateRow, resume_trajectory, run_trajectory};
 pub use trial::Trial;

@@ -10,9 +10,14 @@
 //!   definite Hessian) puts it on `a`'s side;
 //! - the trial `phi` is Newton's step on the event functions from the left:
 //!   the first gap to close or contact to open predicted linearly along the
-//!   family tangent of `a` (`crate::elastic::next_event`), two ulps past the
-//!   predicted root and at most 95 % of the bracket; a bisection when none is
-//!   predicted inside it (an instability: the Hessian softens instead);
+//!   family tangent of `a` (`crate::elastic::next_event`), [`AIM_ULPS`]
+//!   past the predicted root, and when that trial lands on another network,
+//!   before it by twice the prediction's estimated error, then 32 times that
+//!   ([`AIM_BELOW_TRIES`]; only aims inside the bracket); a bisection when
+//!   neither lies inside the bracket (the prediction is off by more than an
+//!   ulp, or none is predicted inside it: an instability, the Hessian
+//!   softens instead), or once per lower end the fold extrapolated from the
+//!   tangents of the last two (`1 / |u|^2` vanishes linearly at a fold);
 //! - a trial on `a`'s side (Newton converged on `N_a`) becomes `a`; any other
 //!   only lowers the upper bound, without a full relaxation;
 //! - once the bracket is a few ulps wide: if Newton converged at the upper
@@ -34,6 +39,16 @@ use crate::msg;
 
 /// Target width of a located change, in ulps of phi.
 pub const REFINE_ULPS: f64 = 4.0;
+/// How far past (then before) the predicted root a trial is aimed, in ulps
+/// of phi: the two sides of a root predicted to within an ulp end
+/// `2 AIM_ULPS` ulps apart, inside [`REFINE_ULPS`].
+pub const AIM_ULPS: f64 = 1.5;
+/// Aims below a predicted root before a bisection: by twice the
+/// prediction's estimated error (at least [`AIM_ULPS`] ulps), then 32 times
+/// that. The error is estimated from the previous lower end's prediction of
+/// the same pair, `|r_prev - r| (d / d_prev)^2` (the linear prediction's error
+/// is quadratic in the distance `d` from the root).
+pub const AIM_BELOW_TRIES: u8 = 2;
 /// Most trials of one refinement.
 pub const REFINE_MAX_STEPS: u32 = 120;
 
@@ -166,6 +181,16 @@ pub fn refine_in_phi<const D: usize>(
     // The Newton trial at `phi_hi`, when it converged (on another network).
     let mut upper: Option<Anchored<D>> = None;
     let mut restarts = 0u32;
+    // Predicted trials from the current `a` (past the root, then before it).
+    let mut tries = 0u8;
+    // The root predicted from the previous `a`: (phi, distance from that
+    // `a`, pair). Against the current prediction of the same pair it
+    // estimates the prediction's error, quadratic in the distance.
+    let mut previous: Option<(f64, f64, (u32, u32))> = None;
+    // The previous `a`'s phi and `1 / |u|^2` (u its non-affine tangent),
+    // and whether the fold it extrapolates to has been tried from this `a`.
+    let mut softening: Option<(f64, f64)> = None;
+    let mut fold_tried = false;
     loop {
         while phi_hi - a.trial.phi() > ulps * a.trial.phi() {
             if out.steps >= REFINE_MAX_STEPS {
@@ -182,13 +207,47 @@ pub fn refine_in_phi<const D: usize>(
                 ctx.counters.factorizations += 1;
             }
             // Newton on the event function from the left: the first gap to
-            // close or contact to open predicted along a's tangent, aimed two
-            // ulps past the root so that the bracket closes from both sides.
-            let predicted = next
+            // close or contact to open predicted along a's tangent, aimed
+            // just past the root; when that overshoots (it lands on another
+            // network), just before it, so that the bracket closes from both
+            // sides in two trials once the prediction is within an ulp.
+            let root = next
                 .as_ref()
-                .map(|e| pa * e.event.0.exp_m1() + 2.0 * f64::EPSILON * pa)
-                .filter(|d| d.is_finite() && *d > 0.0 && *d < w);
-            let dphi = predicted.map_or(0.5 * w, |d| d.min(0.95 * w));
+                .map(|e| pa * e.event.0.exp_m1())
+                .filter(|d| d.is_finite() && *d > 0.0);
+            let pair = next.as_ref().map(|e| (e.event.1, e.event.2));
+            let aside = AIM_ULPS * f64::EPSILON * pa;
+            let error = match (previous, root, pair) {
+                (Some((r0, d0, p0)), Some(d), Some(p)) if p0 == p && d0 > 0.0 => {
+                    (r0 - (pa + d)).abs() * (d / d0).powi(2)
+                }
+                _ => 0.0,
+            };
+            let below = aside.max(2.0 * error);
+            let mut aimed = None;
+            while aimed.is_none() && tries <= AIM_BELOW_TRIES {
+                let d = root.map(|d| match tries {
+                    0 => d + aside,
+                    k => d - below * 32f64.powi(i32::from(k) - 1),
+                });
+                aimed = d.filter(|d| *d > 0.0 && *d < w);
+                tries += 1;
+            }
+            // A fold (saddle-node): the lowest eigenvalue vanishes like
+            // sqrt(phi_c - phi), the tangent diverges like its inverse, so
+            // `1 / |u|^2` is linear in phi near it: its secant through this
+            // and the previous `a` is the fold's estimate, tried once per
+            // `a` when no contact event is aimed at (bisection otherwise).
+            let y = next.as_ref().map(|e| inverse_norm_sq(&e.nonaffine));
+            if aimed.is_none() && !fold_tried {
+                if let (Some((p0, y0)), Some(y)) = (softening, y) {
+                    if y0 > y && y > 0.0 {
+                        aimed = Some((pa - p0) * y / (y0 - y)).filter(|d| *d > 0.0 && *d < w);
+                    }
+                }
+                fold_tried = aimed.is_some();
+            }
+            let dphi = aimed.unwrap_or(0.5 * w);
             let mut phi = pa + dphi;
             if !(phi > pa && phi < phi_hi) {
                 phi = pa + 0.5 * w;
@@ -235,6 +294,10 @@ pub fn refine_in_phi<const D: usize>(
                     step,
                 };
                 tangent = None;
+                tries = 0;
+                previous = root.zip(pair).map(|(d, p)| (pa + d, d, p));
+                softening = y.map(|y| (pa, y));
+                fold_tried = false;
             } else {
                 phi_hi = phi;
                 // Newton converged from a's predictor on another network: a
@@ -281,6 +344,10 @@ pub fn refine_in_phi<const D: usize>(
                     step,
                 };
                 tangent = None;
+                tries = 0;
+                previous = None;
+                softening = None;
+                fold_tried = false;
                 if restarts >= REFINE_MAX_RESTARTS {
                     let (upper, steps) = escape(ctx, a, b, target_index, &|net| *net != net_a)?;
                     out.steps += steps;
@@ -310,6 +377,11 @@ pub fn refine_in_phi<const D: usize>(
     record(&mut out, a, b);
     out.event = Some(classify_event(&net_a, &ctx.bracket_network(&b.trial)));
     Ok(out)
+}
+
+/// `1 / sum |u_i|^2` (infinite for a zero tangent).
+fn inverse_norm_sq<const D: usize>(u: &[crate::space::Vector<D>]) -> f64 {
+    1.0 / u.iter().map(|v| v.norm_squared()).sum::<f64>()
 }
 
 /// Emits one refinement trial as a compression step.

@@ -1,0 +1,94 @@
+//! The next contact change along one state's family, located on its own
+//! (outside a trajectory): the refinement of [`super::refine`] run from a
+//! given packing towards a given packing fraction.
+//!
+//! It is what the Newton protocol does between two ladder states, offered
+//! for a packing the caller built (a crystal whose gap-closing phi is known
+//! in closed form, a state read from a recording). The messages the
+//! refinement emits are counted, not kept.
+
+use super::bracket::Anchored;
+use super::context::{Context, Counters};
+use super::refine::{Refinement, refine_in_phi};
+use super::{ProtocolError, ProtocolMode, RunParams, Trial};
+use crate::energy::{ForceField, PowerLaw};
+use crate::record::NullSink;
+use crate::space::{NeighborParams, Packing};
+
+/// A located change: the two states a few ulps of phi apart around it.
+#[derive(Clone, Debug)]
+pub struct LocatedChange<const D: usize> {
+    /// The last state on the starting state's network.
+    pub lower: Trial<D>,
+    /// The first state on another network.
+    pub upper: Trial<D>,
+    /// How the refinement went (trials, widths, the event).
+    pub refinement: Refinement,
+    /// Work done (minimizations, Newton steps, factorizations).
+    pub counters: Counters,
+}
+
+/// Relaxes `packing` (Newton's method, FIRE if needed) with `params`'
+/// potential and protocol settings, relaxes it compressed affinely to
+/// `phi_max`, and when the two networks differ locates the first change
+/// between them to [`super::refine::REFINE_ULPS`] ulps of phi. `Ok(None)`:
+/// the network at `phi_max` is the starting one.
+///
+/// # Errors
+/// [`ProtocolError::InvalidParams`] for a `params` that does not validate,
+/// another dimension, a reference-mode `params` or `phi_max` not above the
+/// packing's phi; the minimizers' errors (a box too small for the cutoff).
+pub fn locate_change<const D: usize>(
+    packing: Packing<D>,
+    params: &RunParams,
+    phi_max: f64,
+) -> Result<Option<LocatedChange<D>>, ProtocolError> {
+    params.validate()?;
+    if params.dim != D {
+        return Err(ProtocolError::InvalidParams(format!(
+            "dim {} located with a {D}D engine",
+            params.dim
+        )));
+    }
+    if params.protocol.mode != ProtocolMode::Newton {
+        return Err(ProtocolError::InvalidParams(
+            "locating a change needs the Newton protocol".into(),
+        ));
+    }
+    if !(phi_max > packing.phi()) {
+        return Err(ProtocolError::InvalidParams(format!(
+            "phi_max {phi_max} is not above the packing's phi {}",
+            packing.phi()
+        )));
+    }
+    let potential =
+        PowerLaw::new(params.alpha).ok_or_else(|| ProtocolError::InvalidParams("alpha".into()))?;
+    let field = ForceField::new(potential, packing.max_diameter(), NeighborParams::default());
+    let mut sink = NullSink;
+    let mut ctx = Context {
+        params,
+        field,
+        sink: &mut sink,
+        counters: Counters::default(),
+    };
+    let lower = ctx.relax(packing, true)?;
+    let mut compressed = lower.packing.clone();
+    compressed.scale_to_phi(phi_max);
+    let upper = ctx.relax(compressed, true)?;
+    if ctx.bracket_network(&upper) == ctx.bracket_network(&lower) {
+        return Ok(None);
+    }
+    let anchor = |trial: Trial<D>| Anchored {
+        trial,
+        target: 0.0,
+        step: 0,
+    };
+    let (mut a, mut b) = (anchor(lower), anchor(upper));
+    let refinement = refine_in_phi(&mut ctx, &mut a, &mut b, 0)?;
+    Ok(Some(LocatedChange {
+        lower: a.trial,
+        upper: b.trial,
+        refinement,
+        counters: ctx.counters,
+    }))
+}
