@@ -90,7 +90,7 @@ fn packing_of<const D: usize>(s: &msg::PackingState) -> Packing<D> {
 fn ladder_states(msgs: &[Message]) -> Vec<&msg::PackingState> {
     msgs.iter()
         .filter_map(|m| match m {
-            Message::State(s) => Some(s),
+            Message::State(s) if s.phase == msg::Phase::Ladder as i32 => Some(s),
             _ => None,
         })
         .collect()
@@ -428,7 +428,9 @@ fn newton_protocol_equals_the_reference_and_is_exact() {
             match m {
                 Message::State(s) => {
                     assert_eq!(s.minimizer_status, msg::MinimizerStatus::Newton as i32);
-                    let (ratio, floor) = independent_balance(&packing_of::<2>(s), alpha);
+                    // The seed state is the alpha = 2 one.
+                    let a = if s.phase == msg::Phase::Seed as i32 { 2.0 } else { alpha };
+                    let (ratio, floor) = independent_balance(&packing_of::<2>(s), a);
                     worst = worst.max(ratio / floor);
                     // The recorded ratio is the independent one (to rounding).
                     assert!(
@@ -682,4 +684,85 @@ fn refinement_locates_a_crystals_gap_closing_phi_to_a_few_ulps() {
             located.refinement.steps
         );
     }
+}
+
+/// The alpha > 2 start (review defects): the alpha = 2 seed state and the
+/// switched state are recorded as states with moduli, and the changes
+/// between the switched state and the first ladder state are bracketed
+/// (from and to state index 0): applied to the switched state's network they
+/// give the first ladder state's. For alpha = 3 the switched state's
+/// pressure lies orders of magnitude below the first target; with the
+/// default first target (1e-10) none of 16 N = 16 or 16 N = 32 trajectories
+/// tried here changed network on the way (all start isostatic), so the
+/// first target is raised to 1e-6, where seeds 3 and 5 do.
+#[test]
+fn alpha_above_two_records_the_seed_and_switch_and_brackets_the_way_to_the_first_target() {
+    let mut with_changes = 0;
+    for seed in 1..=6 {
+        let mut params = RunParams::new(2, 16, 3.0, seed);
+        params.protocol.pressure_min = 1e-6;
+        params.protocol.pressure_max = 1e-5;
+        params.protocol.per_decade = 2;
+        params.no_timings = true;
+        let msgs = run::<2>(&params);
+        let state = |phase: msg::Phase| {
+            msgs.iter().find_map(|m| match m {
+                Message::State(s) if s.phase == phase as i32 => Some(s),
+                _ => None,
+            })
+        };
+        let moduli = |phase: msg::Phase| {
+            msgs.iter()
+                .any(|m| matches!(m, Message::Moduli(x) if x.phase == phase as i32))
+        };
+        let seed_state = state(msg::Phase::Seed).expect("seed state");
+        let switched = state(msg::Phase::Switch).expect("switched state");
+        let first = state(msg::Phase::Ladder).expect("first ladder state");
+        assert!(
+            moduli(msg::Phase::Seed) && moduli(msg::Phase::Switch),
+            "seed {seed}"
+        );
+        // The seed is the alpha = 2 state at the seed pressure; the switch
+        // keeps its positions' basin and lowers P below the first target.
+        assert!((seed_state.pressure / params.protocol.seed_pressure - 1.0).abs() < 1e-6);
+        assert!(switched.pressure < first.pressure, "seed {seed}");
+        let pairs = |s: &msg::PackingState| -> Vec<(u32, u32)> {
+            s.contact_i
+                .iter()
+                .copied()
+                .zip(s.contact_j.iter().copied())
+                .collect()
+        };
+        let mut net = pairs(switched);
+        let below: Vec<&msg::ContactChange> = msgs
+            .iter()
+            .filter_map(|m| match m {
+                Message::Change(c) if c.to_state_index == 0 => Some(c),
+                _ => None,
+            })
+            .collect();
+        for c in &below {
+            assert_eq!(c.from_state_index, 0);
+            net.retain(|p| {
+                !c.removed_i
+                    .iter()
+                    .zip(&c.removed_j)
+                    .any(|(i, j)| (*i, *j) == *p)
+            });
+            net.extend(c.added_i.iter().copied().zip(c.added_j.iter().copied()));
+            net.sort_unstable();
+        }
+        // Rattler pairs are not in the recorded networks; compare backbones.
+        assert_eq!(
+            net,
+            pairs(first),
+            "seed {seed}: {} changes below state 0",
+            below.len()
+        );
+        with_changes += usize::from(!below.is_empty());
+    }
+    assert!(
+        with_changes >= 1,
+        "no trajectory changed network before its first target"
+    );
 }

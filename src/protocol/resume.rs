@@ -238,7 +238,11 @@ pub fn resume_point<const D: usize>(
                     window_missed: s.window_missed,
                 });
             }
-            Message::Moduli(md) if md.phase == msg::Phase::Ladder as i32 => {
+            // The seed's and the switched state's moduli count too.
+            Message::Moduli(md) if md.phase != msg::Phase::Ladder as i32 => {
+                count_moduli(md, &mut counters);
+            }
+            Message::Moduli(md) => {
                 count_moduli(md, &mut counters);
                 if let Some(row) = rows.last_mut() {
                     row.g = md.g;

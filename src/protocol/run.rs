@@ -258,7 +258,7 @@ fn relaxed_step<const D: usize>(
     ctx: &mut Context<'_, D>,
     t: &Trial<D>,
     phase: msg::Phase,
-) -> Result<(), ProtocolError> {
+) -> Result<u64, ProtocolError> {
     let step = ctx.next_step();
     ctx.emit(step_message(
         t,
@@ -270,7 +270,8 @@ fn relaxed_step<const D: usize>(
             dphi: 0.0,
             outcome: msg::StepOutcome::Relaxed,
         },
-    ))
+    ))?;
+    Ok(step)
 }
 
 /// The accepted state of a search: on a jump over the window, the state above
@@ -316,7 +317,7 @@ fn ladder<const D: usize>(
             targets,
             k + 1,
             current,
-            Some(state),
+            Some(Below::Ladder(state)),
             slope,
             rows,
             n_changes,
@@ -335,6 +336,7 @@ fn ladder<const D: usize>(
     relaxed_step(ctx, &current, first_phase)?;
     let slope: Option<f64> = None;
     let mut first_dphi = p.dphi_initial;
+    let mut switched: Option<Anchored<D>> = None;
     if seeded {
         let aim = Aim {
             target: p.seed_pressure,
@@ -343,6 +345,18 @@ fn ladder<const D: usize>(
             target_index: 0,
         };
         let (r, _) = accept(reach_target(ctx, &current, aim)?);
+        // The seed state (alpha = 2) with its moduli.
+        let seed_label = StateLabel {
+            state_index: 0,
+            step: r.step,
+            phase: msg::Phase::Seed,
+            target_index: 0,
+            pressure_target: p.seed_pressure,
+        };
+        let seed_state = ctx.state_message(&r.accepted, seed_label);
+        ctx.emit(seed_state)?;
+        let seed_moduli = ctx.moduli(&r.accepted, seed_label);
+        ctx.emit(seed_moduli)?;
         let seed_p = r.accepted.pressure();
         let seed_slope = r
             .last_overshoot
@@ -351,7 +365,25 @@ fn ladder<const D: usize>(
             .ok_or_else(|| ProtocolError::InvalidParams("alpha".into()))?;
         ctx.field.set_potential(potential);
         current = ctx.relax(r.accepted.packing, true)?;
-        relaxed_step(ctx, &current, msg::Phase::Switch)?;
+        let step = relaxed_step(ctx, &current, msg::Phase::Switch)?;
+        // The switched state (alpha) with its moduli; its pressure labels it
+        // (as a bracket end it must not share the first target's label).
+        let switch_label = StateLabel {
+            state_index: 0,
+            step,
+            phase: msg::Phase::Switch,
+            target_index: 0,
+            pressure_target: current.pressure(),
+        };
+        let switch_state = ctx.state_message(&current, switch_label);
+        ctx.emit(switch_state)?;
+        let switch_moduli = ctx.moduli(&current, switch_label);
+        ctx.emit(switch_moduli)?;
+        switched = Some(Anchored {
+            trial: current.clone(),
+            target: current.pressure(),
+            step,
+        });
         if current.pressure() >= targets[0] {
             return Err(ProtocolError::SwitchAboveTarget {
                 alpha: params.alpha,
@@ -375,12 +407,22 @@ fn ladder<const D: usize>(
         targets,
         0,
         current,
-        None,
+        switched.map(Below::Switched),
         slope,
         Vec::with_capacity(targets.len()),
         0,
         first_dphi,
     )
+}
+
+/// What lies below the next ladder state.
+enum Below<const D: usize> {
+    /// The previous ladder state.
+    Ladder(Anchored<D>),
+    /// The alpha > 2 trajectory's switched state, below the first target:
+    /// its changes to the first ladder state are bracketed (from and to
+    /// state index 0), with no displacement field.
+    Switched(Anchored<D>),
 }
 
 /// The ladder from target `start` on, given the state before it.
@@ -390,7 +432,7 @@ fn ladder_from<const D: usize>(
     targets: &[f64],
     start: usize,
     mut current: Trial<D>,
-    mut prev: Option<Anchored<D>>,
+    mut prev: Option<Below<D>>,
     mut slope: Option<f64>,
     mut rows: Vec<StateRow>,
     mut n_changes: u64,
@@ -455,7 +497,7 @@ fn ladder_from<const D: usize>(
             step: r.step,
         };
         let mut row = row;
-        if let Some(prev) = &prev {
+        if let Some(Below::Ladder(prev)) = &prev {
             ctx.emit(displacement_field(
                 &prev.trial.packing,
                 &here.trial.packing,
@@ -471,6 +513,11 @@ fn ladder_from<const D: usize>(
                 (here.trial.phi(), here.trial.pressure()),
             );
         } else {
+            if let Some(Below::Switched(sw)) = &prev {
+                if p.bracket_changes && sw.trial.network() != here.trial.network() {
+                    row.changes_below = bracket_interval(ctx, sw, &here, 0, 0, &mut n_changes)?;
+                }
+            }
             slope = r
                 .last_overshoot
                 .and_then(|o| secant((here.trial.phi(), here.trial.pressure()), o));
@@ -478,7 +525,7 @@ fn ladder_from<const D: usize>(
         rows.push(row);
         ctx.flush()?;
         current = here.trial.clone();
-        prev = Some(here);
+        prev = Some(Below::Ladder(here));
     }
     Ok((rows, n_changes))
 }

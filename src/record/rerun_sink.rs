@@ -388,7 +388,9 @@ impl Sink for RerunSink {
                         .map_err(rerr)?;
                 }
             }
-            Message::State(s) => self.log_state(s)?,
+            // The state timeline is the ladder's (the seed's and the
+            // switched state's are in the recording, not on it).
+            Message::State(s) if s.phase == msg::Phase::Ladder as i32 => self.log_state(s)?,
             Message::Moduli(m) if m.phase == msg::Phase::Ladder as i32 => {
                 self.scalar("G", m.g)?;
                 self.scalar("B", m.bulk)?;
