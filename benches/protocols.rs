@@ -23,8 +23,7 @@
 use std::time::Instant;
 
 use jamrec::elastic::{
-    Backbone, NewtonParams, NewtonStatus, PinnedFactor, family_tangent, newton_polish,
-    project_out_translations,
+    NewtonParams, follow_family, project_out_translations, residual_displacement,
 };
 use jamrec::energy::{ForceField, Observables, PowerLaw};
 use jamrec::msg;
@@ -59,33 +58,12 @@ fn positions_agree<const D: usize>(
     let r: Packing<D> = packing_from_state(reference);
     let p: Packing<D> = packing_from_state(newton);
     let mut field = ForceField::new(potential, p.max_diameter(), NeighborParams::default());
-    let obs = Observables::measure(&p, &mut field);
-    let bb = Backbone::new(&obs, p.sim_box.volume());
-    let tangent = family_tangent(&p, &bb, &PinnedFactor::new(&bb).ok()?);
-    let mut q = p.clone();
-    q.scale_to_phi(r.phi());
-    let shift = (r.phi() / p.phi()).ln() / D as f64 * (q.sim_box.box_len / p.sim_box.box_len);
-    for (x, u) in q.positions.iter_mut().zip(&tangent.nonaffine) {
-        *x -= *u * shift;
-    }
-    let report = newton_polish(&mut q, &mut field, &NewtonParams::default());
-    if report.status != NewtonStatus::Converged {
-        return None;
-    }
-    // The reference state's residual step M^+ F (rattlers carry no force).
+    let q = follow_family(&p, &mut field, r.phi(), &NewtonParams::default())?;
+    let obs = Observables::measure(&q, &mut field);
+    // The reference state's own residual M^+ F: its distance from its
+    // exact minimum.
     let obs_r = Observables::measure(&r, &mut field);
-    let bb_r = Backbone::new(&obs_r, r.sim_box.volume());
-    let mut forces = vec![Vector::<D>::zeros(); r.len()];
-    field.energy_forces(&r, &mut forces);
-    for (f, &rat) in forces.iter_mut().zip(&obs_r.rattler) {
-        if rat {
-            *f = Vector::<D>::zeros();
-        }
-    }
-    let residual = max_backbone_norm(
-        PinnedFactor::new(&bb_r).ok()?.solve(&forces),
-        &obs_r.rattler,
-    );
+    let residual = max_backbone_norm(residual_displacement(&r, &mut field)?, &obs_r.rattler);
     let rattler: Vec<bool> = obs_r
         .rattler
         .iter()

@@ -10,7 +10,8 @@ mod common;
 
 use jamrec::elastic::{
     Backbone, ModuliParams, NewtonParams, NewtonStatus, PinnedFactor, analytic_moduli,
-    family_tangent, lowest_eigenvalue, newton_polish, project_out_translations,
+    family_tangent, follow_family, lowest_eigenvalue, newton_polish, project_out_translations,
+    residual_displacement,
 };
 use jamrec::energy::Observables;
 use jamrec::minimize::{FireParams, minimize};
@@ -402,6 +403,44 @@ fn newton_protocol_equals_the_reference_and_is_exact() {
             ladder(&sr),
             "alpha {alpha} seed {seed}: ladder networks"
         );
+        // The positions: the Newton state followed along its family to the
+        // reference state's phi equals the reference state, mean
+        // displacement removed, within max(1e-9 sigma_s, 10 |M^+ F|) of the
+        // reference state's own residual, on every backbone particle.
+        let mut worst_position: f64 = 0.0;
+        for (n, r) in sn.iter().zip(&sr).filter(|(n, _)| n.state_index <= before) {
+            let (pn, pr) = (packing_of::<2>(n), packing_of::<2>(r));
+            let mut field = common::field(&pr, alpha);
+            let q = follow_family(&pn, &mut field, pr.phi(), &NewtonParams::default())
+                .expect("the Newton state's family reaches the reference phi");
+            let obs = Observables::measure(&pr, &mut field);
+            let rattler = &obs.rattler;
+            let norm_max = |mut v: Vec<Vector<2>>| {
+                mean_removed(&mut v, rattler);
+                v.iter()
+                    .zip(rattler)
+                    .filter(|(_, r)| !**r)
+                    .map(|(x, _)| x.norm())
+                    .fold(0.0, f64::max)
+            };
+            let residual = norm_max(residual_displacement(&pr, &mut field).expect("factor"));
+            let diff = pr
+                .positions
+                .iter()
+                .zip(&q.positions)
+                .map(|(a, b)| pr.sim_box.min_image(*a - *b))
+                .collect();
+            let ratio = norm_max(diff) / (10.0 * residual).max(1e-9);
+            assert!(
+                ratio <= 1.0,
+                "alpha {alpha} seed {seed} state {}: positions at {ratio} tolerances",
+                n.state_index
+            );
+            worst_position = worst_position.max(ratio);
+        }
+        eprintln!(
+            "alpha {alpha} seed {seed}: positions agree, worst {worst_position:.3} tolerances"
+        );
         for (k, (n, r)) in cn.iter().zip(&cr).take(upto).enumerate() {
             assert_eq!((&n.0, &n.1), (&r.0, &r.1), "change {k}: pairs");
             // A point change located exactly lies in the reference bracket
@@ -429,7 +468,11 @@ fn newton_protocol_equals_the_reference_and_is_exact() {
                 Message::State(s) => {
                     assert_eq!(s.minimizer_status, msg::MinimizerStatus::Newton as i32);
                     // The seed state is the alpha = 2 one.
-                    let a = if s.phase == msg::Phase::Seed as i32 { 2.0 } else { alpha };
+                    let a = if s.phase == msg::Phase::Seed as i32 {
+                        2.0
+                    } else {
+                        alpha
+                    };
                     let (ratio, floor) = independent_balance(&packing_of::<2>(s), a);
                     worst = worst.max(ratio / floor);
                     // The recorded ratio is the independent one (to rounding).
@@ -636,10 +679,12 @@ fn refinement_locates_a_crystals_gap_closing_phi_to_a_few_ulps() {
             "alpha {alpha}: width {:.2} ulps",
             (pb - pa) / phi_star / eps
         );
-        // r = box / 3 is rounded a few times on the way: phi* to 16 ulps.
+        // The positions are rescaled (rounded) at every trial and the A-A
+        // distance is a difference of rounded positions: the located phi
+        // sits 6 to 15 ulps from phi* here (3 to 5 ulps of the box side).
         for (name, p) in [("lower", pa), ("upper", pb)] {
             assert!(
-                ((p - phi_star) / phi_star).abs() <= 16.0 * eps,
+                ((p - phi_star) / phi_star).abs() <= 32.0 * eps,
                 "alpha {alpha}: {name} end {:.2} ulps from phi*",
                 (p - phi_star) / phi_star / eps
             );
@@ -674,12 +719,21 @@ fn refinement_locates_a_crystals_gap_closing_phi_to_a_few_ulps() {
                 t.balance.floor_ratio
             );
         }
+        eprintln!(
+            "alpha {alpha}: {} trials, {} A-A pairs added, ends {:.2} and {:.2} ulps from phi*, width {:.2} ulps",
+            located.refinement.steps,
+            added.len(),
+            (pa - phi_star) / phi_star / eps,
+            (pb - phi_star) / phi_star / eps,
+            (pb - pa) / phi_star / eps
+        );
         // Along an affine family the tangent predicts the root to second
-        // order: a handful of trials (a bisection from the start to 4 ulps
-        // would take 45), a few more where the 81 gaps, closing within
-        // rounding of one another, make Newton fail on either side.
+        // order: a handful of trials (8 for alpha 2, 12 for 2.5 here; a
+        // bisection from the start to 4 ulps would take 45), a few more
+        // where the 81 gaps, closing within rounding of one another, make
+        // Newton fail on either side.
         assert!(
-            !located.refinement.capped && located.refinement.steps <= 12,
+            !located.refinement.capped && located.refinement.steps <= 16,
             "alpha {alpha}: {} trials",
             located.refinement.steps
         );

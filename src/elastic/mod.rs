@@ -8,6 +8,7 @@
 mod analytic;
 mod backbone;
 mod balance;
+mod continuation;
 mod hessian;
 pub mod newton;
 mod numeric;
@@ -18,6 +19,7 @@ mod tangent;
 pub use analytic::{ModuliParams, ModuliResult, SolverKind, analytic_moduli};
 pub use backbone::{Backbone, pair_stiffness};
 pub use balance::{ForceBalance, force_balance};
+pub use continuation::{follow_family, predictor, residual_displacement};
 pub use hessian::{HessianError, PinnedFactor, PinnedIndex, project_out_translations};
 pub use newton::{NewtonParams, NewtonReport, NewtonStatus, newton_polish};
 pub use numeric::{numeric_bulk_modulus, numeric_shear_modulus};

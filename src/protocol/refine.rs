@@ -256,16 +256,15 @@ pub fn refine_in_phi<const D: usize>(
                 }
             }
             // Predictor: affine compression plus the family's non-affine
-            // response, `dx = -(x + u) d ln phi / d`; Newton corrects it.
-            let mut q = a.trial.packing.clone();
-            q.scale_to_phi(phi);
-            if let Some(e) = next.as_ref() {
-                let shift = (phi / pa).ln() / D as f64
-                    * (q.sim_box.box_len / a.trial.packing.sim_box.box_len);
-                for (x, u) in q.positions.iter_mut().zip(&e.nonaffine) {
-                    *x -= *u * shift;
+            // response; Newton corrects it.
+            let mut q = match next.as_ref() {
+                Some(e) => crate::elastic::predictor(&a.trial.packing, &e.nonaffine, phi),
+                None => {
+                    let mut q = a.trial.packing.clone();
+                    q.scale_to_phi(phi);
+                    q
                 }
-            }
+            };
             ctx.counters.minimizations += 1;
             let r = ctx.newton(&mut q, &mut (0, 0));
             let status = if r.status == NewtonStatus::Converged {
