@@ -593,15 +593,17 @@ fn newton_protocol_crosses_instabilities_without_ping_pong_or_step_caps() {
         );
     }
     // A bracket from an unjammed lower end (after a collapse) is bisected in
-    // P, and two changes at one phi (a contact opens as another forms) can
-    // exhaust the refinement: both are flagged. Here that is rare.
+    // phi to the re-jamming point (bisected in P it repeated one trial to
+    // its 200-step cap), and a refinement restarted at a fold gallops up
+    // from the marginal state (bisecting down from the ladder state again
+    // ran into the 120-trial cap): none is capped here (1 of 20 before).
     let capped: Vec<u64> = all
         .iter()
         .filter(|c| c.bracket_step_cap)
         .map(|c| c.change_index)
         .collect();
     eprintln!("{} changes, capped {capped:?}", all.len());
-    assert!(capped.len() <= 2, "capped {capped:?} of {}", all.len());
+    assert!(capped.is_empty(), "capped {capped:?} of {}", all.len());
 }
 
 /// An L1_2 (Cu3Au) crystal of 3 x 3 x 3 cells with lattice constant `a`:

@@ -10,13 +10,17 @@
 //! When a midpoint target falls into an upward jump of `P(phi)` (an
 //! instability), the bracket ends on the two states of the jump, which are a
 //! few ulps of phi apart; its relative width in P is then finite.
+//! From an unjammed lower end (P = 0, after a collapse) P gives no
+//! midpoint: the re-jamming is bisected in phi ([`bisect_in_phi`]), in both
+//! protocols. The Newton protocol locates every other change in phi along
+//! the lower end's family ([`refine_in_phi`]).
 
 use std::time::Instant;
 
 use super::compress::{Aim, Search, predicted_dphi, reach_target, secant};
 use super::context::Context;
 use super::messages::{StateLabel, displacements, flat, max_norm, max_norm_backbone};
-use super::refine::{Event, Refinement, classify_event, escape, refine_in_phi};
+use super::refine::{Event, Refinement, bisect_in_phi, classify_event, escape, refine_in_phi};
 use super::trial::Trial;
 use super::{ProtocolError, ProtocolMode};
 use crate::msg;
@@ -60,12 +64,24 @@ pub fn bracket_interval<const D: usize>(
     {
         let net_a = ctx.bracket_network(&start.trial);
         // The Newton protocol goes straight to the location in phi, from the
-        // state along its family; it bisects in P first (FIRE trials) only
-        // where that ping-pongs (below).
-        // From an unjammed state there is no family to follow: the Newton
-        // protocol bisects in P there, as the reference does.
-        let in_p = !newton || net_a.is_empty();
-        let (mut cut, refined) = if newton && !in_p {
+        // state along its family, and steps past it where that ping-pongs
+        // (below).
+        // From an unjammed state (after a collapse; in the Newton protocol
+        // also one whose contacts carry forces at the rounding level) there
+        // is neither: both protocols bisect in phi to the re-jamming point.
+        let unjammed = net_a.is_empty();
+        let in_p = !newton && !unjammed;
+        let (mut cut, refined) = if unjammed {
+            let mut cut = Cut::new(start.clone(), hi.clone());
+            let (steps, capped) = bisect_in_phi(ctx, &mut cut.a, &mut cut.b, *change_index as u32)?;
+            cut.steps = steps;
+            record_cut(&mut cut);
+            let refined = Refinement {
+                capped,
+                ..Refinement::default()
+            };
+            (cut, refined)
+        } else if newton {
             let mut cut = Cut::new(start.clone(), hi.clone());
             let refined = refine_in_phi(ctx, &mut cut.a, &mut cut.b, *change_index as u32)?;
             // Ping-pong: the change found undoes the last one at the same phi
@@ -101,7 +117,9 @@ pub fn bracket_interval<const D: usize>(
             && !cut.ended_on_jump
             && (b.trial.pressure() - a.trial.pressure()) / a.trial.pressure() > width;
         let mut steps = cut.steps;
-        if !in_p {
+        if unjammed {
+            step_cap = refined.capped;
+        } else if !in_p {
             step_cap = refined.capped;
             steps += refined.steps;
             cut.hist_w.extend_from_slice(&refined.p_widths);
@@ -111,7 +129,9 @@ pub fn bracket_interval<const D: usize>(
         // A few ulps of phi apart, P still differs by far more than its
         // rounding (about 1e-9 relative at onset): an instability.
         let p_jump = (b.trial.pressure() - a.trial.pressure()).abs() / a.trial.pressure();
-        let event = if cut.ended_on_jump || (!in_p && !refined.capped && p_jump > P_JUMP_MIN) {
+        let event = if cut.ended_on_jump
+            || (!in_p && !unjammed && !refined.capped && p_jump > P_JUMP_MIN)
+        {
             msg::ChangeEvent::Instability
         } else {
             match classify_event(&net_a, &ctx.bracket_network(&b.trial)) {

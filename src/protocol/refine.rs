@@ -25,6 +25,8 @@
 //!   change), that state is `b`; otherwise the state at the upper bound is
 //!   relaxed in full (FIRE, then Newton) and becomes `b` (if it still has
 //!   `N_a`, the search goes on above it);
+//! - after such a restart the trials gallop up from `a` (8 ulps, 16 times
+//!   more per trial) until one leaves `N_a`, then bisect;
 //! - at most [`REFINE_MAX_STEPS`] Newton trials (reported if reached).
 //!
 //! Every trial is emitted as a compression step (phase `Bracket`, outcome
@@ -191,6 +193,11 @@ pub fn refine_in_phi<const D: usize>(
     // and whether the fold it extrapolates to has been tried from this `a`.
     let mut softening: Option<(f64, f64)> = None;
     let mut fold_tried = false;
+    // After a restart (FIRE kept `N_a` at the upper bound), where the family
+    // may end within ulps of `a`: trials gallop up from `a`, 8 ulps times 16
+    // per trial, until one leaves `N_a` (then bisection), instead of
+    // bisecting down from `b` again.
+    let mut gallop: Option<i32> = None;
     loop {
         while phi_hi - a.trial.phi() > ulps * a.trial.phi() {
             if out.steps >= REFINE_MAX_STEPS {
@@ -247,6 +254,12 @@ pub fn refine_in_phi<const D: usize>(
                 }
                 fold_tried = aimed.is_some();
             }
+            if aimed.is_none() {
+                if let Some(k) = gallop {
+                    aimed = Some(8.0 * f64::EPSILON * pa * 16f64.powi(k)).filter(|d| *d < 0.5 * w);
+                    gallop = aimed.map(|_| k + 1);
+                }
+            }
             let dphi = aimed.unwrap_or(0.5 * w);
             let mut phi = pa + dphi;
             if !(phi > pa && phi < phi_hi) {
@@ -299,6 +312,7 @@ pub fn refine_in_phi<const D: usize>(
                 fold_tried = false;
             } else {
                 phi_hi = phi;
+                gallop = None;
                 // Newton converged from a's predictor on another network: a
                 // stable state continuous with a (a point change), the
                 // upper end if nothing closer to a turns up.
@@ -358,6 +372,7 @@ pub fn refine_in_phi<const D: usize>(
                 }
                 restarts += 1;
                 phi_hi = b.trial.phi();
+                gallop = Some(0);
                 continue;
             }
             if !on_a {
@@ -376,6 +391,57 @@ pub fn refine_in_phi<const D: usize>(
     record(&mut out, a, b);
     out.event = Some(classify_event(&net_a, &ctx.bracket_network(&b.trial)));
     Ok(out)
+}
+
+/// Most trials of [`bisect_in_phi`].
+pub const UNJAMMED_MAX_STEPS: u32 = 64;
+
+/// Re-jamming after a collapse: from `a`, unjammed (no network, P = 0), to
+/// `b`, jammed, there is no family to follow and no pressure to bisect in
+/// (every midpoint target lies above P = 0 and the same trial came back
+/// each time, to the 200-step cap). Bisects in phi instead, every trial
+/// relaxed in full from `a`'s state compressed affinely (FIRE decides the
+/// basin), until the ends are [`REFINE_ULPS`] ulps of phi apart: the
+/// re-jamming point. Returns the trials run and whether
+/// [`UNJAMMED_MAX_STEPS`] ended it first; each trial is emitted as a
+/// compression step (`Below`: still unjammed).
+pub fn bisect_in_phi<const D: usize>(
+    ctx: &mut Context<'_, D>,
+    a: &mut Anchored<D>,
+    b: &mut Anchored<D>,
+    target_index: u32,
+) -> Result<(u32, bool), ProtocolError> {
+    let net_a = ctx.bracket_network(&a.trial);
+    let mut steps = 0;
+    while b.trial.phi() - a.trial.phi() > REFINE_ULPS * f64::EPSILON * a.trial.phi() {
+        if steps >= UNJAMMED_MAX_STEPS {
+            return Ok((steps, true));
+        }
+        let phi = 0.5 * (a.trial.phi() + b.trial.phi());
+        if !(phi > a.trial.phi() && phi < b.trial.phi()) {
+            break;
+        }
+        let mut packing = a.trial.packing.clone();
+        packing.scale_to_phi(phi);
+        let trial = ctx.relax(packing, false)?;
+        let step = ctx.next_step();
+        let on_a = ctx.bracket_network(&trial) == net_a;
+        let dphi = phi - a.trial.phi();
+        let target = if on_a { a.target } else { b.target };
+        emit_trial(ctx, &trial, step, target_index, target, dphi, on_a)?;
+        steps += 1;
+        let next = Anchored {
+            trial,
+            target,
+            step,
+        };
+        if on_a {
+            *a = next;
+        } else {
+            *b = next;
+        }
+    }
+    Ok((steps, false))
 }
 
 /// `1 / sum |u_i|^2` (infinite for a zero tangent).

@@ -105,14 +105,22 @@ fn model_secs(p: &RunParams) -> f64 {
     let decades = (p.protocol.pressure_max / p.protocol.pressure_min).log10() / 5.0;
     let soft = p.alpha > 2.0;
     // Per default ladder (5 decades, 10 per decade), 2D, from
-    // `cargo bench --bench protocols` on the README's 2-core machine (means
-    // over seeds): the Newton protocol 2.1 s at N = 32 and 40 s at N = 128
-    // (t ~ (N/32)^2.1), alpha = 2.5 1.1x alpha = 2; the reference protocol
-    // 39 s and 520 s (t ~ (N/32)^1.9), alpha = 2.5 1.75x; the secant variant
-    // 3.8x faster than the reference.
+    // `cargo bench --bench protocols` and `jamrec run --n 512` on the
+    // README's 2-core machine (means over seeds, 2026-12-18): the Newton
+    // protocol 0.78 s at N = 32, 1.8 s at 64, 7.9 s at 128, 116 s at 512 for
+    // alpha = 2 (t ~ (N/32)^1.8), 0.95 s, 4 s, 26 s and 468 s for alpha = 2.5
+    // (t ~ (N/32)^2.24); the reference protocol 14.4 s, 46 s and 232 s for
+    // alpha = 2 (t ~ (N/32)^2), 32 s, 154 s and 1,162 s for alpha = 2.5
+    // (t ~ (N/32)^2.6); the secant variant 3.8x faster than the reference
+    // (measured before the Newton protocol).
+    let x = p.n as f64 / 32.0;
     let per_ladder = match p.protocol.mode {
         jamrec::protocol::ProtocolMode::Newton => {
-            2.1 * (p.n as f64 / 32.0).powf(2.1) * if soft { 1.1 } else { 1.0 }
+            if soft {
+                0.95 * x.powf(2.24)
+            } else {
+                0.78 * x.powf(1.8)
+            }
         }
         jamrec::protocol::ProtocolMode::Reference => {
             let secant = if p.protocol.secant_steps {
@@ -120,7 +128,12 @@ fn model_secs(p: &RunParams) -> f64 {
             } else {
                 1.0
             };
-            39.0 * (p.n as f64 / 32.0).powf(1.9) * secant * if soft { 1.75 } else { 1.0 }
+            secant
+                * if soft {
+                    32.0 * x.powf(2.6)
+                } else {
+                    14.4 * x.powf(2.0)
+                }
         }
     };
     per_ladder * decades * f64::from(p.protocol.per_decade) / 10.0
