@@ -12,7 +12,8 @@
 //! few ulps of phi apart; its relative width in P is then finite.
 //! From an unjammed lower end (P = 0, after a collapse) P gives no
 //! midpoint: the re-jamming is bisected in phi ([`bisect_in_phi`]), in both
-//! protocols. The Newton protocol locates every other change in phi along
+//! protocols, until the upper end's P is `bracket_rel_width` times the
+//! interval's upper target. The Newton protocol locates every other change in phi along
 //! the lower end's family ([`refine_in_phi`]).
 
 use std::time::Instant;
@@ -73,7 +74,15 @@ pub fn bracket_interval<const D: usize>(
         let in_p = !newton && !unjammed;
         let (mut cut, refined) = if unjammed {
             let mut cut = Cut::new(start.clone(), hi.clone());
-            let (steps, capped) = bisect_in_phi(ctx, &mut cut.a, &mut cut.b, *change_index as u32)?;
+            // Resolved to the bracket's relative width of the interval's
+            // pressure scale (its upper ladder target).
+            let (steps, capped) = bisect_in_phi(
+                ctx,
+                &mut cut.a,
+                &mut cut.b,
+                *change_index as u32,
+                width * hi.target,
+            )?;
             cut.steps = steps;
             record_cut(&mut cut);
             let refined = Refinement {

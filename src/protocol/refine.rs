@@ -401,19 +401,24 @@ pub const UNJAMMED_MAX_STEPS: u32 = 64;
 /// (every midpoint target lies above P = 0 and the same trial came back
 /// each time, to the 200-step cap). Bisects in phi instead, every trial
 /// relaxed in full from `a`'s state compressed affinely (FIRE decides the
-/// basin), until the ends are [`REFINE_ULPS`] ulps of phi apart: the
-/// re-jamming point. Returns the trials run and whether
-/// [`UNJAMMED_MAX_STEPS`] ended it first; each trial is emitted as a
+/// basin), until the upper end's pressure is at most `p_resolved` (the
+/// caller's resolution of the pressure scale: near the jamming point FIRE
+/// needs tens of thousands of iterations per trial at alpha = 2.5) or the
+/// ends are [`REFINE_ULPS`] ulps of phi apart. Returns the trials run and
+/// whether [`UNJAMMED_MAX_STEPS`] ended it first; each trial is emitted as a
 /// compression step (`Below`: still unjammed).
 pub fn bisect_in_phi<const D: usize>(
     ctx: &mut Context<'_, D>,
     a: &mut Anchored<D>,
     b: &mut Anchored<D>,
     target_index: u32,
+    p_resolved: f64,
 ) -> Result<(u32, bool), ProtocolError> {
     let net_a = ctx.bracket_network(&a.trial);
     let mut steps = 0;
-    while b.trial.phi() - a.trial.phi() > REFINE_ULPS * f64::EPSILON * a.trial.phi() {
+    while b.trial.phi() - a.trial.phi() > REFINE_ULPS * f64::EPSILON * a.trial.phi()
+        && b.trial.pressure() > p_resolved
+    {
         if steps >= UNJAMMED_MAX_STEPS {
             return Ok((steps, true));
         }
