@@ -94,6 +94,17 @@ fn a_study_completes_resumes_after_interruption_and_shards_into_the_same_files()
     };
     assert_eq!(seeds("a2000"), seeds("a2500"));
 
+    // A study killed before a trajectory's header reached the disk leaves an
+    // empty .partial: it holds nothing, and the trajectory is run again
+    // (it used to fail the study: "... is empty: not a recording").
+    let (name, _) = &full[0];
+    let done = a.path().join("runs").join(name);
+    std::fs::remove_file(&done).expect("remove");
+    std::fs::write(a.path().join("runs").join(format!("{name}.partial")), b"").expect("empty");
+    let o = study(a.path(), &["--quiet", "--jobs", "2"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(payloads(&a.path().join("runs")), full, "rerun from an empty .partial");
+
     // Interrupted: killed once the first trajectory is finished, then run again.
     let b = jamrec::scratch::tempdir().expect("tempdir");
     std::fs::write(b.path().join("study.toml"), STUDY).expect("write");

@@ -214,15 +214,16 @@ fn run_job(job: &Job, bar: ProgressBar) -> Result<(), anyhow::Error> {
     let p = &job.params;
     let resume = match status(job) {
         Status::Done => return Ok(()),
-        Status::Partial => {
-            let rec = read_recording(&partial(job))?;
+        // A crash record without a complete state holds nothing to keep;
+        // neither does one interrupted before its header reached the disk
+        // (an empty or header-less .partial, which the reader refuses).
+        Status::Partial => read_recording(&partial(job)).ok().and_then(|rec| {
             let point = match p.dim {
                 2 => resume_point::<2>(&rec.messages, p, None).map(|_| ()),
                 _ => resume_point::<3>(&rec.messages, p, None).map(|_| ()),
             };
-            // A crash record without a complete state holds nothing to keep.
             point.is_ok().then_some(rec.messages)
-        }
+        }),
         Status::Damaged(why) => anyhow::bail!(
             "{} is damaged ({why}); move it away to rerun it",
             job.path.display()
