@@ -4,8 +4,8 @@
 //! State lives in the recordings themselves: a trajectory is done when its
 //! `<run-id>.mcap` reads back complete (checked, not trusted from the
 //! manifest); a `<run-id>.mcap.partial` left by an interruption (Ctrl-C, a
-//! killed job) is resumed from its last complete state; anything else starts
-//! afresh. `manifest.json` in the output directory lists the finished ones
+//! killed job) is resumed from its last complete state (one without any,
+//! or empty, is run again from the start); anything else starts afresh. `manifest.json` in the output directory lists the finished ones
 //! (rewritten atomically after each) for people and scripts.
 
 use std::collections::BTreeMap;
