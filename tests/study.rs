@@ -103,7 +103,11 @@ fn a_study_completes_resumes_after_interruption_and_shards_into_the_same_files()
     std::fs::write(a.path().join("runs").join(format!("{name}.partial")), b"").expect("empty");
     let o = study(a.path(), &["--quiet", "--jobs", "2"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(payloads(&a.path().join("runs")), full, "rerun from an empty .partial");
+    assert_eq!(
+        payloads(&a.path().join("runs")),
+        full,
+        "rerun from an empty .partial"
+    );
 
     // Interrupted: killed once the first trajectory is finished, then run again.
     let b = jamrec::scratch::tempdir().expect("tempdir");
