@@ -20,24 +20,30 @@ use jamrec::protocol::{ProtocolMode, RunParams, run_trajectory};
 use jamrec::record::{MemorySink, Message};
 use jamrec::space::{Packing, Vector};
 
+/// `x_i - x_j` with the Lees-Edwards minimum image written out here,
+/// independent of the library's.
+fn brute_min_image<const D: usize>(p: &Packing<D>, i: usize, j: usize) -> Vector<D> {
+    let (l, gamma) = (p.sim_box.box_len, p.sim_box.strain);
+    let mut d = p.positions[i] - p.positions[j];
+    let ky = (d[1] / l).round();
+    d[1] -= ky * l;
+    d[0] -= ky * gamma * l;
+    for a in 0..D {
+        if a != 1 {
+            d[a] -= (d[a] / l).round() * l;
+        }
+    }
+    d
+}
+
 /// Net forces by a brute-force O(N^2) sum over all pairs with the Lees-Edwards
 /// minimum image written out here, independent of the neighbour list and the
 /// force kernel.
 fn brute_forces<const D: usize>(p: &Packing<D>, alpha: f64) -> Vec<Vector<D>> {
-    let l = p.sim_box.box_len;
-    let gamma = p.sim_box.strain;
     let mut f = vec![Vector::<D>::zeros(); p.len()];
     for i in 0..p.len() {
         for j in i + 1..p.len() {
-            let mut d = p.positions[i] - p.positions[j];
-            let ky = (d[1] / l).round();
-            d[1] -= ky * l;
-            d[0] -= ky * gamma * l;
-            for a in 0..D {
-                if a != 1 {
-                    d[a] -= (d[a] / l).round() * l;
-                }
-            }
+            let d = brute_min_image(p, i, j);
             let r = d.norm();
             let sigma = 0.5 * (p.diameters[i] + p.diameters[j]);
             if r < sigma {
@@ -49,6 +55,24 @@ fn brute_forces<const D: usize>(p: &Packing<D>, alpha: f64) -> Vec<Vector<D>> {
         }
     }
     f
+}
+
+/// Pressure `P = (1 / (d V)) sum_ij r_ij |U'(r_ij)|` by a brute-force sum over
+/// all pairs, the minimum image written out as in [`brute_forces`].
+fn brute_pressure<const D: usize>(p: &Packing<D>, alpha: f64) -> f64 {
+    let l = p.sim_box.box_len;
+    let mut virial = 0.0;
+    for i in 0..p.len() {
+        for j in i + 1..p.len() {
+            let d = brute_min_image(p, i, j);
+            let r = d.norm();
+            let sigma = 0.5 * (p.diameters[i] + p.diameters[j]);
+            if r < sigma {
+                virial += r * (1.0 - r / sigma).powf(alpha - 1.0) / sigma;
+            }
+        }
+    }
+    virial / (D as f64 * l.powi(D as i32))
 }
 
 /// `(max_i |F_i| / <|f_ij|>, floor)` over non-rattlers from the brute-force
@@ -778,9 +802,18 @@ fn alpha_above_two_records_the_seed_and_switch_and_brackets_the_way_to_the_first
             moduli(msg::Phase::Seed) && moduli(msg::Phase::Switch),
             "seed {seed}"
         );
-        // The seed is the alpha = 2 state at the seed pressure; the switch
-        // keeps its positions' basin and lowers P below the first target.
-        assert!((seed_state.pressure / params.protocol.seed_pressure - 1.0).abs() < 1e-6);
+        // The recorded pressures by an independent O(N^2) virial sum: the
+        // seed state's with alpha = 2, the switched state's with alpha = 3
+        // (the two differ by orders of magnitude at these overlaps).
+        for (s, a) in [(seed_state, 2.0), (switched, 3.0)] {
+            let p = brute_pressure(&packing_of::<2>(s), a);
+            assert!(
+                (s.pressure - p).abs() <= 1e-10 * p,
+                "seed {seed}: phase {} recorded P {} vs independent {p}",
+                s.phase,
+                s.pressure
+            );
+        }
         assert!(switched.pressure < first.pressure, "seed {seed}");
         let pairs = |s: &msg::PackingState| -> Vec<(u32, u32)> {
             s.contact_i

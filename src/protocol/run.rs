@@ -353,10 +353,7 @@ fn ladder<const D: usize>(
             target_index: 0,
             pressure_target: p.seed_pressure,
         };
-        let seed_state = ctx.state_message(&r.accepted, seed_label);
-        ctx.emit(seed_state)?;
-        let seed_moduli = ctx.moduli(&r.accepted, seed_label);
-        ctx.emit(seed_moduli)?;
+        emit_state_with_moduli(ctx, &r.accepted, seed_label)?;
         let seed_p = r.accepted.pressure();
         let seed_slope = r
             .last_overshoot
@@ -375,10 +372,7 @@ fn ladder<const D: usize>(
             target_index: 0,
             pressure_target: current.pressure(),
         };
-        let switch_state = ctx.state_message(&current, switch_label);
-        ctx.emit(switch_state)?;
-        let switch_moduli = ctx.moduli(&current, switch_label);
-        ctx.emit(switch_moduli)?;
+        emit_state_with_moduli(ctx, &current, switch_label)?;
         switched = Some(Anchored {
             trial: current.clone(),
             target: current.pressure(),
@@ -413,6 +407,19 @@ fn ladder<const D: usize>(
         0,
         first_dphi,
     )
+}
+
+/// Emits `t` as a `PackingState` with its `Moduli` (the seed's and the
+/// switched state's: no ladder bookkeeping).
+fn emit_state_with_moduli<const D: usize>(
+    ctx: &mut Context<'_, D>,
+    t: &Trial<D>,
+    label: StateLabel,
+) -> Result<(), ProtocolError> {
+    let state = ctx.state_message(t, label);
+    ctx.emit(state)?;
+    let moduli = ctx.moduli(t, label);
+    ctx.emit(moduli)
 }
 
 /// What lies below the next ladder state.
