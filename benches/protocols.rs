@@ -2,7 +2,8 @@
 //! same trajectories: cost and equivalence.
 //!
 //! ```text
-//! cargo bench --bench protocols -- [--dim 2] [--n 32,128] [--alpha 2,2.5] [--seeds 4] [--p-max 1e-2] [--per-decade 10]
+//! cargo bench --bench protocols -- [--dim 2] [--n 32,128] [--alpha 2,2.5] [--seeds 4] [--first-seed 1] [--p-max 1e-2] [--per-decade 10] [--records FILE]
+//! cargo bench --bench protocols -- --combine FILE,FILE,...
 //! ```
 //!
 //! For every (d, N, alpha, seed) both protocols run the same ladder (the
@@ -149,8 +150,302 @@ fn arg(args: &[String], name: &str, default: &str) -> String {
         .unwrap_or_else(|| default.to_string())
 }
 
+/// One trajectory run by both protocols: what the table row prints and what
+/// the ensemble statistics need. Written as one JSON line per trajectory with
+/// `--records FILE`, read back with `--combine`.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct Row {
+    dim: usize,
+    n: usize,
+    alpha: f64,
+    seed: u64,
+    ref_secs: f64,
+    newton_secs: f64,
+    ref_evals_per_state: f64,
+    newton_evals_per_state: f64,
+    newton_factorizations_per_state: f64,
+    /// Ladder states up to the first jump (or window miss) whose networks agree.
+    before_jump: usize,
+    horizon_states: usize,
+    positions_ok: usize,
+    positions_compared: usize,
+    /// Worst position deviation / tolerance (infinite when a family could
+    /// not be followed).
+    positions_worst: f64,
+    same_changes: bool,
+    horizon_changes: usize,
+    p_star_inside: bool,
+    networks_agree_all: usize,
+    states_compared: usize,
+    ref_points: usize,
+    ref_changes: usize,
+    newton_points: usize,
+    newton_changes: usize,
+    targets: Vec<f64>,
+    g_ref: Vec<f64>,
+    g_newton: Vec<f64>,
+}
+
+impl Row {
+    /// Agreement up to the first jump: every state's network, every
+    /// position, the change pairs and P* inside the reference bracket.
+    fn agrees(&self) -> bool {
+        self.before_jump == self.horizon_states
+            && self.positions_ok == self.positions_compared
+            && self.same_changes
+            && self.p_star_inside
+    }
+
+    fn print(&self) {
+        let worst = if self.positions_worst.is_finite() {
+            format!("{:.2}", self.positions_worst)
+        } else {
+            "not followed".to_string()
+        };
+        println!(
+            "| {} | {} | {} | {} | {:.2} | {:.2} | {:.1}x | {:.0} | {:.0} | {:.1} | {}/{} | {}/{} ({worst}) | {} ({}) | {} | {}/{} | {}/{} | {}/{} |",
+            self.dim,
+            self.n,
+            self.alpha,
+            self.seed,
+            self.ref_secs,
+            self.newton_secs,
+            self.ref_secs / self.newton_secs,
+            self.ref_evals_per_state,
+            self.newton_evals_per_state,
+            self.newton_factorizations_per_state,
+            self.before_jump,
+            self.horizon_states,
+            self.positions_ok,
+            self.positions_compared,
+            if self.same_changes { "yes" } else { "no" },
+            self.horizon_changes,
+            if self.p_star_inside { "yes" } else { "no" },
+            self.networks_agree_all,
+            self.states_compared,
+            self.ref_points,
+            self.ref_changes,
+            self.newton_points,
+            self.newton_changes,
+        );
+    }
+}
+
+fn print_header() {
+    println!(
+        "| d | N | alpha | seed | ref s | newton s | speed-up | ref evals/state | newton evals/state | newton fact/state | networks agree before the first jump | positions agree (worst deviation / tolerance) | same changes (how many) | P* inside | networks agree, all states | ref point/all changes | newton point/all changes |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+}
+
+/// Both protocols on one trajectory, compared.
+fn compare(dim: usize, n: usize, alpha: f64, seed: u64, p_max: f64, per_decade: u32) -> Row {
+    let mut p = RunParams::new(dim, n, alpha, seed);
+    p.protocol.pressure_max = p_max;
+    p.protocol.per_decade = per_decade;
+    p.no_timings = true;
+    let mut r = p.clone();
+    r.protocol.mode = ProtocolMode::Reference;
+    p.protocol.mode = ProtocolMode::Newton;
+    let (a, b) = if dim == 2 {
+        (run::<2>(&r), run::<2>(&p))
+    } else {
+        (run::<3>(&r), run::<3>(&p))
+    };
+    // Up to the first change of either that is not a point change (a jump
+    // or a rattler contact), or the first window miss.
+    let first = |o: &Outcome| o.changes.iter().position(|c| !is_point(c));
+    let horizon_changes = first(&a)
+        .unwrap_or(a.changes.len())
+        .min(first(&b).unwrap_or(b.changes.len()));
+    let from_state = |o: &Outcome| {
+        o.changes
+            .get(horizon_changes)
+            .map_or(usize::MAX, |c| c.from_state_index as usize)
+    };
+    let by_miss = |o: &Outcome| o.ladder.iter().position(|s| s.2).unwrap_or(usize::MAX);
+    let horizon = from_state(&a)
+        .min(from_state(&b))
+        .min(by_miss(&a))
+        .min(by_miss(&b))
+        .min(a.states.min(b.states).saturating_sub(1));
+    let same_net = |k: usize| a.ladder[k].0 == b.ladder[k].0 && a.ladder[k].1 == b.ladder[k].1;
+    let before_jump = (0..=horizon).filter(|&k| same_net(k)).count();
+    // Positions of the agreeing states before the first jump.
+    let mut positions_ok = 0usize;
+    let mut positions_compared = 0usize;
+    let mut positions_worst = 0.0f64;
+    for k in (0..=horizon).filter(|&k| same_net(k)) {
+        let (sa, sb) = (&a.states_msgs[k], &b.states_msgs[k]);
+        let cmp = if dim == 2 {
+            positions_agree::<2>(sa, sb, alpha)
+        } else {
+            positions_agree::<3>(sa, sb, alpha)
+        };
+        positions_compared += 1;
+        if let Some((dev, tol)) = cmp {
+            positions_ok += usize::from(dev <= tol);
+            positions_worst = positions_worst.max(dev / tol);
+        } else {
+            positions_worst = f64::INFINITY;
+        }
+    }
+    let states_compared = a.states.min(b.states);
+    let networks_agree_all = (0..states_compared).filter(|&k| same_net(k)).count();
+    let ca = &a.changes[..horizon_changes.min(a.changes.len())];
+    let cb = &b.changes[..horizon_changes.min(b.changes.len())];
+    let same_changes = ca.len() == cb.len() && ca.iter().zip(cb).all(|(x, y)| pairs(x) == pairs(y));
+    // Every exact P* (the Newton lower end) inside the reference bracket
+    // [lower, upper], to P's rounding.
+    let p_star_inside = ca.iter().zip(cb).all(|(x, y)| {
+        let (lo, hi) = (
+            x.lower.as_ref().map_or(0.0, |s| s.pressure),
+            x.upper.as_ref().map_or(0.0, |s| s.pressure),
+        );
+        let star = y.pressure_star;
+        star >= lo * (1.0 - 1e-9) && star <= hi * (1.0 + 1e-9)
+    });
+    let points = |o: &Outcome| o.changes.iter().filter(|c| is_point(c)).count();
+    let per = |o: &Outcome, v: u64| v as f64 / o.states.max(1) as f64;
+    Row {
+        dim,
+        n,
+        alpha,
+        seed,
+        ref_secs: a.secs,
+        newton_secs: b.secs,
+        ref_evals_per_state: per(&a, a.end.force_evaluations.max(a.end.fire_iterations)),
+        newton_evals_per_state: per(&b, b.end.force_evaluations),
+        newton_factorizations_per_state: per(&b, b.end.factorizations),
+        before_jump,
+        horizon_states: horizon + 1,
+        positions_ok,
+        positions_compared,
+        positions_worst,
+        same_changes,
+        horizon_changes,
+        p_star_inside,
+        networks_agree_all,
+        states_compared,
+        ref_points: points(&a),
+        ref_changes: a.changes.len(),
+        newton_points: points(&b),
+        newton_changes: b.changes.len(),
+        targets: p.protocol.targets(),
+        g_ref: a.g,
+        g_newton: b.g,
+    }
+}
+
+/// Mean and standard error of the mean.
+fn mean_se(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
+    (m, (var / n).sqrt())
+}
+
+/// The ensemble summary of the rows: wall time, agreement, the changes per
+/// trajectory and mean G per target (every fifth), per (d, N, alpha) group.
+fn summarize(rows: &[Row]) {
+    let mut groups: Vec<(usize, usize, f64)> = Vec::new();
+    for r in rows {
+        if !groups.contains(&(r.dim, r.n, r.alpha)) {
+            groups.push((r.dim, r.n, r.alpha));
+        }
+    }
+    println!(
+        "\n| d | N | alpha | trajectories | agree before the first jump | worst position / tolerance | networks agree, all states | reference s | Newton s | speed-up (total) | speed-up per trajectory | reference point changes | reference other | Newton point | Newton other |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let mut g_lines = Vec::new();
+    for &(d, n, alpha) in &groups {
+        let g: Vec<&Row> = rows
+            .iter()
+            .filter(|r| (r.dim, r.n, r.alpha) == (d, n, alpha))
+            .collect();
+        let (ref_s, new_s) = (
+            g.iter().map(|r| r.ref_secs).sum::<f64>(),
+            g.iter().map(|r| r.newton_secs).sum::<f64>(),
+        );
+        let speed: Vec<f64> = g.iter().map(|r| r.ref_secs / r.newton_secs).collect();
+        let stat = |f: &dyn Fn(&Row) -> f64| mean_se(&g.iter().map(|r| f(r)).collect::<Vec<_>>());
+        let (rp, rps) = stat(&|r| r.ref_points as f64);
+        let (ro, ros) = stat(&|r| (r.ref_changes - r.ref_points) as f64);
+        let (np, nps) = stat(&|r| r.newton_points as f64);
+        let (no, nos) = stat(&|r| (r.newton_changes - r.newton_points) as f64);
+        let disagree: Vec<u64> = g.iter().filter(|r| !r.agrees()).map(|r| r.seed).collect();
+        println!(
+            "| {d} | {n} | {alpha} | {} | {}/{}{} | {:.2} | {}/{} | {ref_s:.1} | {new_s:.1} | {:.1}x | {:.1}x to {:.1}x | {rp:.1} +- {rps:.1} | {ro:.1} +- {ros:.1} | {np:.1} +- {nps:.1} | {no:.1} +- {nos:.1} |",
+            g.len(),
+            g.len() - disagree.len(),
+            g.len(),
+            if disagree.is_empty() {
+                String::new()
+            } else {
+                format!(" (not: seeds {disagree:?})")
+            },
+            g.iter().map(|r| r.positions_worst).fold(0.0, f64::max),
+            g.iter().map(|r| r.networks_agree_all).sum::<usize>(),
+            g.iter().map(|r| r.states_compared).sum::<usize>(),
+            ref_s / new_s,
+            speed.iter().copied().fold(f64::INFINITY, f64::min),
+            speed.iter().copied().fold(0.0, f64::max),
+        );
+        // Mean G per target over the trajectories that reached it.
+        let targets = &g[0].targets;
+        for (k, t) in targets.iter().enumerate().step_by(5) {
+            let r: Vec<f64> = g.iter().filter_map(|x| x.g_ref.get(k).copied()).collect();
+            let nw: Vec<f64> = g
+                .iter()
+                .filter_map(|x| x.g_newton.get(k).copied())
+                .collect();
+            if r.is_empty() || nw.is_empty() {
+                continue;
+            }
+            let ((mr, sr), (mn, sn)) = (mean_se(&r), mean_se(&nw));
+            let z = (mn - mr) / (sr * sr + sn * sn).sqrt().max(f64::MIN_POSITIVE);
+            g_lines.push(format!(
+                "| {d} | {n} | {alpha} | {t:.2e} | {mr:.5e} +- {sr:.1e} | {mn:.5e} +- {sn:.1e} | {z:.2} |"
+            ));
+        }
+    }
+    let (ref_s, new_s) = (
+        rows.iter().map(|r| r.ref_secs).sum::<f64>(),
+        rows.iter().map(|r| r.newton_secs).sum::<f64>(),
+    );
+    println!(
+        "\ntotal wall time: reference {ref_s:.1} s, newton {new_s:.1} s, speed-up {:.1}x",
+        ref_s / new_s
+    );
+    println!(
+        "\n| d | N | alpha | P_t | mean G reference | mean G newton | difference / combined s.e. |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    for l in g_lines {
+        println!("{l}");
+    }
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
+    // `--combine a.jsonl,b.jsonl`: the summary of records written earlier
+    // (shards of one ensemble run on several cores or machines).
+    if let Some(k) = args.iter().position(|a| a == "--combine") {
+        let mut rows = Vec::new();
+        for path in args.get(k + 1).expect("--combine FILES").split(',') {
+            let text = std::fs::read_to_string(path).expect("--combine: readable records");
+            for line in text.lines().filter(|l| !l.trim().is_empty()) {
+                rows.push(serde_json::from_str::<Row>(line).expect("--combine: a record line"));
+            }
+        }
+        print_header();
+        for r in &rows {
+            r.print();
+        }
+        summarize(&rows);
+        return;
+    }
     let dim: usize = arg(&args, "--dim", "2").parse().expect("--dim");
     let sizes: Vec<usize> = arg(&args, "--n", "32,128")
         .split(',')
@@ -161,172 +456,40 @@ fn main() {
         .map(|s| s.parse().expect("--alpha"))
         .collect();
     let seeds: u64 = arg(&args, "--seeds", "4").parse().expect("--seeds");
+    let first_seed: u64 = arg(&args, "--first-seed", "1")
+        .parse()
+        .expect("--first-seed");
     let p_max: f64 = arg(&args, "--p-max", "1e-2").parse().expect("--p-max");
     let per_decade: u32 = arg(&args, "--per-decade", "10")
         .parse()
         .expect("--per-decade");
-    println!(
-        "| d | N | alpha | seed | ref s | newton s | speed-up | ref evals/state | newton evals/state | newton fact/state | networks agree before the first jump | positions agree (worst deviation / tolerance) | same changes (how many) | P* inside | networks agree, all states | ref point/all changes | newton point/all changes |"
-    );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
-    let mut tot = [0.0f64; 2];
-    let mut totals = Vec::new();
-    // Per target index of one (N, alpha) group: G of every trajectory,
-    // reference and Newton.
-    let mut gs: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
-    let mut targets = Vec::new();
-    let mut g_tables = Vec::new();
+    let mut records = args
+        .iter()
+        .position(|a| a == "--records")
+        .and_then(|k| args.get(k + 1))
+        .map(|path| {
+            std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(path)
+                .expect("--records: a writable file")
+        });
+    print_header();
+    let mut rows = Vec::new();
     for &n in &sizes {
         for &alpha in &alphas {
-            gs.clear();
-            for seed in 1..=seeds {
-                let mut p = RunParams::new(dim, n, alpha, seed);
-                p.protocol.pressure_max = p_max;
-                p.protocol.per_decade = per_decade;
-                p.no_timings = true;
-                let mut r = p.clone();
-                r.protocol.mode = ProtocolMode::Reference;
-                p.protocol.mode = ProtocolMode::Newton;
-                let (a, b) = if dim == 2 {
-                    (run::<2>(&r), run::<2>(&p))
-                } else {
-                    (run::<3>(&r), run::<3>(&p))
-                };
-                tot[0] += a.secs;
-                tot[1] += b.secs;
-                // Up to the first change of either that is not a point change
-                // (a jump or a rattler contact), or the first window miss.
-                let first = |o: &Outcome| o.changes.iter().position(|c| !is_point(c));
-                let horizon_changes = first(&a)
-                    .unwrap_or(a.changes.len())
-                    .min(first(&b).unwrap_or(b.changes.len()));
-                let from_state = |o: &Outcome| {
-                    o.changes
-                        .get(horizon_changes)
-                        .map_or(usize::MAX, |c| c.from_state_index as usize)
-                };
-                let by_miss = |o: &Outcome| o.ladder.iter().position(|s| s.2).unwrap_or(usize::MAX);
-                let horizon = from_state(&a)
-                    .min(from_state(&b))
-                    .min(by_miss(&a))
-                    .min(by_miss(&b))
-                    .min(a.states.min(b.states).saturating_sub(1));
-                let before_jump = (0..=horizon)
-                    .filter(|&k| a.ladder[k].0 == b.ladder[k].0 && a.ladder[k].1 == b.ladder[k].1)
-                    .count();
-                // Positions of the agreeing states before the first jump.
-                let mut pos_ok = 0usize;
-                let mut pos_n = 0usize;
-                let mut worst = 0.0f64;
-                for k in 0..=horizon {
-                    if a.ladder[k].0 != b.ladder[k].0 || a.ladder[k].1 != b.ladder[k].1 {
-                        continue;
-                    }
-                    let (sa, sb) = (&a.states_msgs[k], &b.states_msgs[k]);
-                    let cmp = if dim == 2 {
-                        positions_agree::<2>(sa, sb, alpha)
-                    } else {
-                        positions_agree::<3>(sa, sb, alpha)
-                    };
-                    pos_n += 1;
-                    if let Some((dev, tol)) = cmp {
-                        pos_ok += usize::from(dev <= tol);
-                        worst = worst.max(dev / tol);
-                    } else {
-                        worst = f64::INFINITY;
-                    }
+            for seed in first_seed..first_seed + seeds {
+                let row = compare(dim, n, alpha, seed, p_max, per_decade);
+                row.print();
+                if let Some(f) = records.as_mut() {
+                    use std::io::Write;
+                    let line = serde_json::to_string(&row).expect("a record serializes");
+                    writeln!(f, "{line}").expect("--records: written");
+                    f.flush().expect("--records: flushed");
                 }
-                let all_states = a.states.min(b.states);
-                let overall = (0..all_states)
-                    .filter(|&k| a.ladder[k].0 == b.ladder[k].0 && a.ladder[k].1 == b.ladder[k].1)
-                    .count();
-                let ca: Vec<_> = a.changes.iter().take(horizon_changes).collect();
-                let cb: Vec<_> = b.changes.iter().take(horizon_changes).collect();
-                let same_changes = ca.iter().zip(&cb).all(|(x, y)| pairs(x) == pairs(y));
-                // Every exact P* (the Newton lower end) inside the reference
-                // bracket [lower, upper], to P's rounding.
-                let inside = ca.iter().zip(&cb).all(|(x, y)| {
-                    let (lo, hi) = (
-                        x.lower.as_ref().map_or(0.0, |s| s.pressure),
-                        x.upper.as_ref().map_or(0.0, |s| s.pressure),
-                    );
-                    let star = y.pressure_star;
-                    star >= lo * (1.0 - 1e-9) && star <= hi * (1.0 + 1e-9)
-                });
-                let points = |o: &Outcome| o.changes.iter().filter(|c| is_point(c)).count();
-                totals.push((a.changes.len(), points(&a), b.changes.len(), points(&b)));
-                if gs.len() < a.g.len().min(b.g.len()) {
-                    gs.resize(a.g.len().min(b.g.len()), (Vec::new(), Vec::new()));
-                }
-                for (k, slot) in gs.iter_mut().enumerate() {
-                    if let (Some(x), Some(y)) = (a.g.get(k), b.g.get(k)) {
-                        slot.0.push(*x);
-                        slot.1.push(*y);
-                    }
-                }
-                targets = p.protocol.targets();
-                let per = |o: &Outcome, v: u64| v as f64 / o.states.max(1) as f64;
-                println!(
-                    "| {dim} | {n} | {alpha} | {seed} | {:.2} | {:.2} | {:.1}x | {:.0} | {:.0} | {:.1} | {before_jump}/{} | {pos_ok}/{pos_n} ({worst:.2}) | {} ({}) | {} | {overall}/{all_states} | {}/{} | {}/{} |",
-                    a.secs,
-                    b.secs,
-                    a.secs / b.secs,
-                    per(&a, a.end.force_evaluations.max(a.end.fire_iterations)),
-                    per(&b, b.end.force_evaluations),
-                    per(&b, b.end.factorizations),
-                    horizon + 1,
-                    if same_changes { "yes" } else { "no" },
-                    horizon_changes,
-                    if inside { "yes" } else { "no" },
-                    points(&a),
-                    a.changes.len(),
-                    points(&b),
-                    b.changes.len(),
-                );
+                rows.push(row);
             }
-            g_tables.push((n, alpha, targets.clone(), gs.clone()));
         }
     }
-    println!(
-        "\ntotal wall time: reference {:.1} s, newton {:.1} s, speed-up {:.1}x",
-        tot[0],
-        tot[1],
-        tot[0] / tot[1]
-    );
-    // Ensemble statistics of the changes: mean and standard error per
-    // trajectory of the point and the other changes.
-    let stat = |f: &dyn Fn(&(usize, usize, usize, usize)) -> f64| {
-        let n = totals.len() as f64;
-        let m = totals.iter().map(f).sum::<f64>() / n;
-        let v = totals.iter().map(|t| (f(t) - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
-        (m, (v / n).sqrt())
-    };
-    let (rp, rps) = stat(&|t| t.1 as f64);
-    let (rj, rjs) = stat(&|t| (t.0 - t.1) as f64);
-    let (np, nps) = stat(&|t| t.3 as f64);
-    let (nj, njs) = stat(&|t| (t.2 - t.3) as f64);
-    let mean_se = |v: &[f64]| {
-        let n = v.len() as f64;
-        let m = v.iter().sum::<f64>() / n;
-        let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
-        (m, (var / n).sqrt())
-    };
-    println!(
-        "\n| N | alpha | P_t | mean G reference | mean G newton | difference / combined s.e. |"
-    );
-    println!("|---|---|---|---|---|---|");
-    for (n, alpha, targets, gs) in &g_tables {
-        for (k, (r, nw)) in gs.iter().enumerate().step_by(5) {
-            let ((mr, sr), (mn, sn)) = (mean_se(r), mean_se(nw));
-            let z = (mn - mr) / (sr * sr + sn * sn).sqrt().max(f64::MIN_POSITIVE);
-            println!(
-                "| {n} | {alpha} | {:.2e} | {mr:.5e} +- {sr:.1e} | {mn:.5e} +- {sn:.1e} | {z:.2} |",
-                targets.get(k).copied().unwrap_or(f64::NAN)
-            );
-        }
-    }
-    println!(
-        "changes per trajectory: reference {rp:.2} +- {rps:.2} point, {rj:.2} +- {rjs:.2} other; \
-         newton {np:.2} +- {nps:.2} point, {nj:.2} +- {njs:.2} other"
-    );
+    summarize(&rows);
 }
