@@ -175,6 +175,12 @@ struct Row {
     same_changes: bool,
     horizon_changes: usize,
     p_star_inside: bool,
+    /// Of those changes, how many have P* below the reference bracket's
+    /// pressures because P(phi) peaked inside it (the exact lower end has
+    /// B < 0, a fold ahead): there the event is checked in phi, which is
+    /// monotone, instead of P.
+    #[serde(default)]
+    p_star_past_peak: usize,
     networks_agree_all: usize,
     states_compared: usize,
     ref_points: usize,
@@ -220,7 +226,11 @@ impl Row {
             self.positions_compared,
             if self.same_changes { "yes" } else { "no" },
             self.horizon_changes,
-            if self.p_star_inside { "yes" } else { "no" },
+            match (self.p_star_inside, self.p_star_past_peak) {
+                (false, _) => "no".to_string(),
+                (true, 0) => "yes".to_string(),
+                (true, k) => format!("yes ({k} in phi: P peaked)"),
+            },
             self.networks_agree_all,
             self.states_compared,
             self.ref_points,
@@ -296,14 +306,27 @@ fn compare(dim: usize, n: usize, alpha: f64, seed: u64, p_max: f64, per_decade: 
     let cb = &b.changes[..horizon_changes.min(b.changes.len())];
     let same_changes = ca.len() == cb.len() && ca.iter().zip(cb).all(|(x, y)| pairs(x) == pairs(y));
     // Every exact P* (the Newton lower end) inside the reference bracket
-    // [lower, upper], to P's rounding.
+    // [lower, upper], to P's rounding. Near a fold P(phi) peaks and falls
+    // (B < 0) before the contact forms: the reference's bisection in P
+    // brackets the peak, not the event, and the exact P* lies below its
+    // lower end. There the event is checked in phi (monotone along the
+    // protocol): phi* inside the reference's phi bracket, with the exact
+    // lower end's B < 0 showing the peak.
+    let mut p_star_past_peak = 0usize;
     let p_star_inside = ca.iter().zip(cb).all(|(x, y)| {
-        let (lo, hi) = (
-            x.lower.as_ref().map_or(0.0, |s| s.pressure),
-            x.upper.as_ref().map_or(0.0, |s| s.pressure),
-        );
+        let (lo, hi) = (x.lower.as_ref(), x.upper.as_ref());
+        let at = |s: Option<&msg::PackingState>, f: fn(&msg::PackingState) -> f64| s.map_or(0.0, f);
+        let (p_lo, p_hi) = (at(lo, |s| s.pressure), at(hi, |s| s.pressure));
         let star = y.pressure_star;
-        star >= lo * (1.0 - 1e-9) && star <= hi * (1.0 + 1e-9)
+        if star >= p_lo * (1.0 - 1e-9) && star <= p_hi * (1.0 + 1e-9) {
+            return true;
+        }
+        let (phi_lo, phi_hi) = (at(lo, |s| s.phi), at(hi, |s| s.phi));
+        let phi_star = at(y.lower.as_ref(), |s| s.phi);
+        let past_peak = y.lower_moduli.as_ref().is_some_and(|m| m.bulk < 0.0);
+        let in_phi = phi_star >= phi_lo * (1.0 - 1e-14) && phi_star <= phi_hi * (1.0 + 1e-14);
+        p_star_past_peak += usize::from(past_peak && in_phi);
+        past_peak && in_phi
     });
     let points = |o: &Outcome| o.changes.iter().filter(|c| is_point(c)).count();
     let per = |o: &Outcome, v: u64| v as f64 / o.states.max(1) as f64;
@@ -325,6 +348,7 @@ fn compare(dim: usize, n: usize, alpha: f64, seed: u64, p_max: f64, per_decade: 
         same_changes,
         horizon_changes,
         p_star_inside,
+        p_star_past_peak,
         networks_agree_all,
         states_compared,
         ref_points: points(&a),
