@@ -129,13 +129,25 @@ fn run<const D: usize>(params: &RunParams) -> Outcome {
     }
 }
 
-/// A point change: exactly one contact formed or opened, no rattler joined
-/// or left the backbone. Anything else is a jump or a rattler contact, after
-/// which the minimum reached can depend on the path.
+/// A point change: exactly one contact formed or opened at a gap or force
+/// root (not an instability), no rattler joined or left the backbone.
+/// Anything else is a jump or a rattler contact, after which the minimum
+/// reached can depend on the path.
 fn is_point(c: &msg::ContactChange) -> bool {
     c.added_i.len() + c.removed_i.len() == 1
         && c.rattlers_entered.is_empty()
         && c.rattlers_left.is_empty()
+        && c.event != msg::ChangeEvent::Instability as i32
+}
+
+/// Changes per triggering event: unspecified (the reference protocol before
+/// format 1.1), contact formed, contact opened, instability, rearrangement.
+fn by_event(changes: &[msg::ContactChange]) -> [usize; 5] {
+    let mut k = [0; 5];
+    for c in changes {
+        k[(c.event.clamp(0, 4)) as usize] += 1;
+    }
+    k
 }
 
 fn pairs(c: &msg::ContactChange) -> (Vec<(u32, u32)>, Vec<(u32, u32)>) {
@@ -187,6 +199,11 @@ struct Row {
     ref_changes: usize,
     newton_points: usize,
     newton_changes: usize,
+    /// Changes per event (see `by_event`), reference and Newton.
+    #[serde(default)]
+    ref_events: [usize; 5],
+    #[serde(default)]
+    newton_events: [usize; 5],
     targets: Vec<f64>,
     g_ref: Vec<f64>,
     g_newton: Vec<f64>,
@@ -355,6 +372,8 @@ fn compare(dim: usize, n: usize, alpha: f64, seed: u64, p_max: f64, per_decade: 
         ref_changes: a.changes.len(),
         newton_points: points(&b),
         newton_changes: b.changes.len(),
+        ref_events: by_event(&a.changes),
+        newton_events: by_event(&b.changes),
         targets: p.protocol.targets(),
         g_ref: a.g,
         g_newton: b.g,
@@ -383,6 +402,7 @@ fn summarize(rows: &[Row]) {
     );
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut g_lines = Vec::new();
+    let mut event_lines = Vec::new();
     for &(d, n, alpha) in &groups {
         let g: Vec<&Row> = rows
             .iter()
@@ -416,6 +436,21 @@ fn summarize(rows: &[Row]) {
             speed.iter().copied().fold(f64::INFINITY, f64::min),
             speed.iter().copied().fold(0.0, f64::max),
         );
+        // Changes per event and trajectory, both protocols.
+        let ev = |f: &dyn Fn(&Row) -> [usize; 5]| -> String {
+            (0..5)
+                .map(|k| {
+                    let (m, e) = stat(&|r| f(r)[k] as f64);
+                    format!("{m:.1} +- {e:.1}")
+                })
+                .collect::<Vec<_>>()
+                .join(" | ")
+        };
+        event_lines.push(format!(
+            "| {d} | {n} | {alpha} | reference | {} |\n| {d} | {n} | {alpha} | Newton | {} |",
+            ev(&|r| r.ref_events),
+            ev(&|r| r.newton_events)
+        ));
         // Mean G per target over the trajectories that reached it.
         let targets = &g[0].targets;
         for (k, t) in targets.iter().enumerate().step_by(5) {
@@ -442,6 +477,13 @@ fn summarize(rows: &[Row]) {
         "\ntotal wall time: reference {ref_s:.1} s, newton {new_s:.1} s, speed-up {:.1}x",
         ref_s / new_s
     );
+    println!(
+        "\nchanges per trajectory by event:\n\n| d | N | alpha | protocol | unspecified | contact formed | contact opened | instability | rearrangement |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
+    for l in event_lines {
+        println!("{l}");
+    }
     println!(
         "\n| d | N | alpha | P_t | mean G reference | mean G newton | difference / combined s.e. |"
     );
