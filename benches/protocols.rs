@@ -2,7 +2,7 @@
 //! same trajectories: cost and equivalence.
 //!
 //! ```text
-//! cargo bench --bench protocols -- [--dim 2] [--n 32,128] [--alpha 2,2.5] [--seeds 4] [--first-seed 1] [--p-max 1e-2] [--per-decade 10] [--records FILE]
+//! cargo bench --bench protocols -- [--dim 2] [--n 32,128] [--alpha 2,2.5] [--seeds 4] [--first-seed 1] [--p-max 1e-2] [--per-decade 10] [--records FILE] [--reference-dir DIR]
 //! cargo bench --bench protocols -- --combine FILE,FILE,...
 //! ```
 //!
@@ -21,6 +21,7 @@
 //! networks agree over the whole trajectory, the point and other changes of
 //! each, and their ensemble means with standard errors.
 
+use std::path::Path;
 use std::time::Instant;
 
 use jamrec::elastic::{
@@ -29,7 +30,7 @@ use jamrec::elastic::{
 use jamrec::energy::{ForceField, Observables, PowerLaw};
 use jamrec::msg;
 use jamrec::protocol::{ProtocolMode, RunParams, packing_from_state, run_trajectory};
-use jamrec::record::{MemorySink, Message};
+use jamrec::record::{McapOptions, McapSink, MemorySink, Message, Sink, read_recording};
 use jamrec::space::{NeighborParams, Packing, Vector};
 
 /// Largest backbone norm of `v` after removing its mean over the backbone.
@@ -100,7 +101,56 @@ fn run<const D: usize>(params: &RunParams) -> Outcome {
     let t0 = Instant::now();
     run_trajectory::<D>(params, &mut sink).expect("trajectory runs");
     let secs = t0.elapsed().as_secs_f64();
+    outcome(sink.into_messages(), secs)
+}
+
+/// The reference trajectory of `params`, from `dir` when it holds it (a
+/// complete `.mcap` written by an earlier run of this bench, with its wall
+/// time beside it in `.secs`), else run and stored there. The reference
+/// protocol is deterministic, so a change to the Newton protocol can be
+/// compared again without rerunning it; the speed-up is then taken across
+/// two runs (the header of the summary says so).
+fn reference<const D: usize>(params: &RunParams, dir: Option<&Path>) -> (Outcome, bool) {
+    let Some(dir) = dir else {
+        return (run::<D>(params), false);
+    };
+    let pr = &params.protocol;
+    let name = format!(
+        "d{D}-n{}-a{}-s{}-pmax{:e}-k{}",
+        params.n, params.alpha, params.seed, pr.pressure_max, pr.per_decade
+    );
+    let path = dir.join(format!("{name}.mcap"));
+    let secs_path = dir.join(format!("{name}.secs"));
+    if let (Ok(rec), Ok(secs)) = (read_recording(&path), std::fs::read_to_string(&secs_path)) {
+        if rec.is_complete() {
+            let secs: f64 = secs
+                .trim()
+                .parse()
+                .expect("a .secs file holds the wall time");
+            return (outcome(rec.messages, secs), true);
+        }
+    }
+    let mut sink = MemorySink::new();
+    let t0 = Instant::now();
+    run_trajectory::<D>(params, &mut sink).expect("trajectory runs");
+    let secs = t0.elapsed().as_secs_f64();
     let msgs = sink.into_messages();
+    std::fs::create_dir_all(dir).expect("--reference-dir: creatable");
+    let options = McapOptions {
+        flush_secs: None,
+        wall_clock: false,
+        ..McapOptions::default()
+    };
+    let mut mcap = McapSink::create(&path, true, options).expect("--reference-dir: writable");
+    for m in &msgs {
+        mcap.emit(m).expect("reference recording written");
+    }
+    mcap.finish().expect("reference recording finished");
+    std::fs::write(&secs_path, format!("{secs}\n")).expect("reference wall time written");
+    (outcome(msgs, secs), false)
+}
+
+fn outcome(msgs: Vec<Message>, secs: f64) -> Outcome {
     let mut ladder = Vec::new();
     let mut states_msgs = Vec::new();
     let mut changes = Vec::new();
@@ -173,6 +223,10 @@ struct Row {
     seed: u64,
     ref_secs: f64,
     newton_secs: f64,
+    /// The reference trajectory was read from `--reference-dir` (its wall
+    /// time is from the run that stored it), not run beside the Newton one.
+    #[serde(default)]
+    ref_cached: bool,
     ref_evals_per_state: f64,
     newton_evals_per_state: f64,
     newton_factorizations_per_state: f64,
@@ -266,7 +320,15 @@ fn print_header() {
 }
 
 /// Both protocols on one trajectory, compared.
-fn compare(dim: usize, n: usize, alpha: f64, seed: u64, p_max: f64, per_decade: u32) -> Row {
+fn compare(
+    dim: usize,
+    n: usize,
+    alpha: f64,
+    seed: u64,
+    p_max: f64,
+    per_decade: u32,
+    reference_dir: Option<&Path>,
+) -> Row {
     let mut p = RunParams::new(dim, n, alpha, seed);
     p.protocol.pressure_max = p_max;
     p.protocol.per_decade = per_decade;
@@ -274,10 +336,10 @@ fn compare(dim: usize, n: usize, alpha: f64, seed: u64, p_max: f64, per_decade: 
     let mut r = p.clone();
     r.protocol.mode = ProtocolMode::Reference;
     p.protocol.mode = ProtocolMode::Newton;
-    let (a, b) = if dim == 2 {
-        (run::<2>(&r), run::<2>(&p))
+    let ((a, cached), b) = if dim == 2 {
+        (reference::<2>(&r, reference_dir), run::<2>(&p))
     } else {
-        (run::<3>(&r), run::<3>(&p))
+        (reference::<3>(&r, reference_dir), run::<3>(&p))
     };
     // Up to the first change of either that is not a point change (a jump
     // or a rattler contact), or the first window miss.
@@ -354,6 +416,7 @@ fn compare(dim: usize, n: usize, alpha: f64, seed: u64, p_max: f64, per_decade: 
         seed,
         ref_secs: a.secs,
         newton_secs: b.secs,
+        ref_cached: cached,
         ref_evals_per_state: per(&a, a.end.force_evaluations.max(a.end.fire_iterations)),
         newton_evals_per_state: per(&b, b.end.force_evaluations),
         newton_factorizations_per_state: per(&b, b.end.factorizations),
@@ -529,6 +592,11 @@ fn main() {
     let per_decade: u32 = arg(&args, "--per-decade", "10")
         .parse()
         .expect("--per-decade");
+    let reference_dir = args
+        .iter()
+        .position(|a| a == "--reference-dir")
+        .and_then(|k| args.get(k + 1))
+        .map(std::path::PathBuf::from);
     let mut records = args
         .iter()
         .position(|a| a == "--records")
@@ -545,7 +613,15 @@ fn main() {
     for &n in &sizes {
         for &alpha in &alphas {
             for seed in first_seed..first_seed + seeds {
-                let row = compare(dim, n, alpha, seed, p_max, per_decade);
+                let row = compare(
+                    dim,
+                    n,
+                    alpha,
+                    seed,
+                    p_max,
+                    per_decade,
+                    reference_dir.as_deref(),
+                );
                 row.print();
                 if let Some(f) = records.as_mut() {
                     use std::io::Write;

@@ -630,6 +630,88 @@ fn newton_protocol_crosses_instabilities_without_ping_pong_or_step_caps() {
     assert!(capped.is_empty(), "capped {capped:?} of {}", all.len());
 }
 
+/// The lowest non-trivial eigenvalue of the backbone Hessian of `s` (after
+/// the `D` translations) relative to the largest, by a dense eigensolver.
+fn dense_lowest_ratio<const D: usize>(s: &msg::PackingState, alpha: f64) -> f64 {
+    let p = packing_of::<D>(s);
+    let mut ff = common::field(&p, alpha);
+    let obs = Observables::measure(&p, &mut ff);
+    let bb = Backbone::new(&obs, p.sim_box.volume());
+    let full = bb.dense_hessian();
+    let keep: Vec<usize> = (0..p.len()).filter(|&i| !obs.rattler[i]).collect();
+    let dim = D * keep.len();
+    let sub = nalgebra::DMatrix::<f64>::from_fn(dim, dim, |r, c| {
+        full[(D * keep[r / D] + r % D, D * keep[c / D] + c % D)]
+    });
+    let mut ev: Vec<f64> = sub.symmetric_eigen().eigenvalues.iter().copied().collect();
+    ev.sort_by(f64::total_cmp);
+    ev[D] / ev[dim - 1]
+}
+
+#[test]
+fn an_opening_that_takes_the_backbones_stability_is_one_jump_change() {
+    // 2D N = 32, alpha 2, seed 14 on the default ladder: twice a contact
+    // opens and the backbone without it is not stable (the opened contact
+    // held a floppy region; the prestress makes it a saddle). Newton
+    // converges on that saddle a few ulps past the opening: before the fix
+    // each was recorded as a point change (one contact opened) whose upper
+    // end's pinned Hessian is not positive definite (lambda_min recorded as
+    // 0), followed at the same phi by an instability. Now every change ends
+    // on a stable state (judged by a dense eigensolver, not the Cholesky
+    // test the protocol uses), and the two are one jump change.
+    let mut r = RunParams::new(2, 32, 2.0, 14);
+    r.protocol.mode = ProtocolMode::Newton;
+    r.no_timings = true;
+    let msgs = run::<2>(&r);
+    let all: Vec<&msg::ContactChange> = msgs
+        .iter()
+        .filter_map(|m| match m {
+            Message::Change(c) => Some(c),
+            _ => None,
+        })
+        .collect();
+    assert!(all.len() > 10, "{} changes", all.len());
+    let mut worst = f64::INFINITY;
+    for c in &all {
+        let upper = c.upper.as_ref().expect("upper end");
+        let ratio = dense_lowest_ratio::<2>(upper, 2.0);
+        worst = worst.min(ratio);
+        assert!(
+            ratio > 1e-9,
+            "change {}: upper end unstable (lowest eigenvalue / largest {ratio:.3e}, \
+             recorded lambda_min {:.3e})",
+            c.change_index,
+            upper.lambda_min
+        );
+        assert!(upper.lambda_min > 0.0, "change {}", c.change_index);
+    }
+    for w in all.windows(2) {
+        let (p, q) = (w[0], w[1]);
+        let (pp, qp) = (
+            p.upper.as_ref().expect("upper").phi,
+            q.lower.as_ref().expect("lower").phi,
+        );
+        assert!(
+            !(p.event == msg::ChangeEvent::ContactOpened as i32
+                && q.event == msg::ChangeEvent::Instability as i32
+                && (qp - pp).abs() <= 64.0 * f64::EPSILON * pp),
+            "change {} (an opening) and {} (an instability) at one phi {pp}",
+            p.change_index,
+            q.change_index
+        );
+    }
+    let events = |e: msg::ChangeEvent| all.iter().filter(|c| c.event == e as i32).count();
+    eprintln!(
+        "{} changes: formed {} opened {} instability {} rearrangement {}; worst upper-end \
+         lowest/largest eigenvalue {worst:.3e}",
+        all.len(),
+        events(msg::ChangeEvent::ContactFormed),
+        events(msg::ChangeEvent::ContactOpened),
+        events(msg::ChangeEvent::Instability),
+        events(msg::ChangeEvent::Rearrangement)
+    );
+}
+
 /// An L1_2 (Cu3Au) crystal of 3 x 3 x 3 cells with lattice constant `a`:
 /// 27 A spheres (diameter 1, indices 0..27) at the cube corners, 81 B
 /// spheres (diameter 0.72) at the face centres. A-B and B-B neighbours sit at

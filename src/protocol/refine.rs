@@ -21,12 +21,20 @@
 //! - a trial on `a`'s side (Newton converged on `N_a`) becomes `a`; any other
 //!   only lowers the upper bound, without a full relaxation;
 //! - once the bracket is a few ulps wide: if Newton converged at the upper
-//!   bound on another network (a stable state continuous with `a`: a point
-//!   change), that state is `b`; otherwise the state at the upper bound is
-//!   relaxed in full (FIRE, then Newton) and becomes `b` (if it still has
-//!   `N_a`, the search goes on above it);
+//!   bound on another network and that state is stable (its pinned Hessian
+//!   is positive definite: a state continuous with `a`, a point change), it
+//!   is `b`; otherwise the state at the upper bound is relaxed in full (FIRE,
+//!   then Newton) and becomes `b` (if it still has `N_a`, the search goes on
+//!   above it; if it stopped on the saddle past the event, [`escape`] steps
+//!   on until FIRE leaves it). A contact that opens and takes the backbone's
+//!   stability with it is so one jump change from the state before the
+//!   opening to the relaxed state, not an opening onto a saddle followed by
+//!   an instability at the same phi;
 //! - after such a restart the trials gallop up from `a` (8 ulps, 16 times
-//!   more per trial) until one leaves `N_a`, then bisect;
+//!   more per trial) until one leaves `N_a`, then bisect; the gallop comes
+//!   before any predicted root (the event is then one the prediction does
+//!   not see, a rattler caged or a fold, and the root predicted is a later
+//!   event);
 //! - at most [`REFINE_MAX_STEPS`] Newton trials (reported if reached).
 //!
 //! Every trial is emitted as a compression step (phase `Bracket`, outcome
@@ -125,9 +133,11 @@ pub fn escape<const D: usize>(
         let phi = phi0 * (1.0 + step);
         let mut packing = from.trial.packing.clone();
         packing.scale_to_phi(phi);
-        let trial = ctx.relax(packing, false)?;
+        let mut trial = ctx.relax(packing, false)?;
         let clock = ctx.next_step();
-        let away = left(&ctx.bracket_network(&trial));
+        // Away means on a network `left` accepts and stable: FIRE can also
+        // stop on the saddle past an instability (Newton converges there).
+        let away = left(&ctx.bracket_network(&trial)) && check_stable(ctx, &mut trial);
         emit_trial(
             ctx,
             &trial,
@@ -149,6 +159,26 @@ pub fn escape<const D: usize>(
         step *= 10.0;
     }
     Ok((None, trials))
+}
+
+/// Whether `trial` is a stable state: its pinned backbone Hessian is
+/// positive definite (one Cholesky factorization; the caller counts it).
+/// A state without a backbone (unjammed) has nothing to be unstable.
+#[must_use]
+pub fn stable<const D: usize>(trial: &Trial<D>) -> bool {
+    let bb = crate::elastic::Backbone::new(&trial.obs, trial.packing.sim_box.volume());
+    match crate::elastic::PinnedFactor::new(&bb) {
+        Ok(_) | Err(crate::elastic::HessianError::NoBackbone) => true,
+        Err(_) => false,
+    }
+}
+
+/// [`stable`], its factorization counted with `trial` (so that the step
+/// message carries it and a resumed run counts the same).
+fn check_stable<const D: usize>(ctx: &mut Context<'_, D>, trial: &mut Trial<D>) -> bool {
+    ctx.counters.factorizations += 1;
+    trial.factorizations += 1;
+    stable(trial)
 }
 
 fn record<const D: usize>(out: &mut Refinement, a: &Anchored<D>, b: &Anchored<D>) {
@@ -232,6 +262,14 @@ pub fn refine_in_phi<const D: usize>(
             };
             let below = aside.max(2.0 * error);
             let mut aimed = None;
+            // After a restart the event lies within ulps of `a` and is not
+            // one the prediction sees (a rattler caged by three closing
+            // gaps, or a fold): the predicted root is a later event, and
+            // aiming at it would bisect down from there. Gallop first.
+            if let Some(k) = gallop {
+                aimed = Some(8.0 * f64::EPSILON * pa * 16f64.powi(k)).filter(|d| *d < 0.5 * w);
+                gallop = aimed.map(|_| k + 1);
+            }
             while aimed.is_none() && tries <= AIM_BELOW_TRIES {
                 let d = root.map(|d| match tries {
                     0 => d + aside,
@@ -253,12 +291,6 @@ pub fn refine_in_phi<const D: usize>(
                     }
                 }
                 fold_tried = aimed.is_some();
-            }
-            if aimed.is_none() {
-                if let Some(k) = gallop {
-                    aimed = Some(8.0 * f64::EPSILON * pa * 16f64.powi(k)).filter(|d| *d < 0.5 * w);
-                    gallop = aimed.map(|_| k + 1);
-                }
             }
             let dphi = aimed.unwrap_or(0.5 * w);
             let mut phi = pa + dphi;
@@ -297,6 +329,14 @@ pub fn refine_in_phi<const D: usize>(
             trial.factorizations = r.factorizations + u32::from(fresh);
             trial.force_evaluations = r.force_evals;
             let on_a = r.status == NewtonStatus::Converged && ctx.bracket_network(&trial) == net_a;
+            // Newton converged from a's predictor on another network: a
+            // state continuous with a, a point change if it is stable
+            // (checked: Newton's convergence test does not factor the state
+            // it ends on, and a contact that opens can leave the backbone
+            // unstable, the opened contact having held it; Newton then
+            // converges on the saddle at the opening).
+            let point =
+                r.status == NewtonStatus::Converged && !on_a && check_stable(ctx, &mut trial);
             let step = ctx.next_step();
             emit_trial(ctx, &trial, step, target_index, a.target, phi - pa, on_a)?;
             if on_a {
@@ -313,10 +353,10 @@ pub fn refine_in_phi<const D: usize>(
             } else {
                 phi_hi = phi;
                 gallop = None;
-                // Newton converged from a's predictor on another network: a
-                // stable state continuous with a (a point change), the
-                // upper end if nothing closer to a turns up.
-                upper = (r.status == NewtonStatus::Converged).then(|| Anchored {
+                // A point change's upper end if nothing closer to a turns
+                // up; an unstable state is relaxed in full below, and the
+                // change is a jump.
+                upper = point.then(|| Anchored {
                     trial,
                     target: b.target,
                     step,
@@ -332,9 +372,10 @@ pub fn refine_in_phi<const D: usize>(
         if phi_hi < b.trial.phi() {
             let mut packing = a.trial.packing.clone();
             packing.scale_to_phi(phi_hi);
-            let trial = ctx.relax(packing, false)?;
+            let mut trial = ctx.relax(packing, false)?;
             let step = ctx.next_step();
             let on_a = ctx.bracket_network(&trial) == net_a;
+            let settled = on_a || out.capped || check_stable(ctx, &mut trial);
             emit_trial(
                 ctx,
                 &trial,
@@ -379,11 +420,27 @@ pub fn refine_in_phi<const D: usize>(
                 // Each end keeps its own target label: equal targets on both
                 // ends mark a bracket that ended on a jump over the window
                 // (the replay's criterion), which this is not.
-                *b = Anchored {
+                let relaxed = Anchored {
                     trial,
                     target: b.target,
                     step,
                 };
+                if settled {
+                    *b = relaxed;
+                } else {
+                    // FIRE, then Newton, stopped on the saddle just past the
+                    // event (a contact opened and the backbone lost the
+                    // stability it gave): step past it until FIRE leaves.
+                    let (upper, steps) = escape(ctx, a, b, target_index, &|net| *net != net_a)?;
+                    out.steps += steps;
+                    *b = match upper {
+                        Some(u) => {
+                            out.escaped = true;
+                            u
+                        }
+                        None => relaxed,
+                    };
+                }
             }
         }
         break;
