@@ -526,9 +526,18 @@ fn summarize(rows: &[Row]) {
                 continue;
             }
             let ((mr, sr), (mn, sn)) = (mean_se(&r), mean_se(&nw));
-            let z = (mn - mr) / (sr * sr + sn * sn).sqrt().max(f64::MIN_POSITIVE);
+            // No standard error from one trajectory (or equal ones): the
+            // ratio is then undefined unless the means are equal.
+            let se = (sr * sr + sn * sn).sqrt();
+            let z = if se > 0.0 {
+                format!("{:.2}", (mn - mr) / se)
+            } else if mn == mr {
+                "0.00".to_string()
+            } else {
+                "n/a (one trajectory)".to_string()
+            };
             g_lines.push(format!(
-                "| {d} | {n} | {alpha} | {t:.2e} | {mr:.5e} +- {sr:.1e} | {mn:.5e} +- {sn:.1e} | {z:.2} |"
+                "| {d} | {n} | {alpha} | {t:.2e} | {mr:.5e} +- {sr:.1e} | {mn:.5e} +- {sn:.1e} | {z} |"
             ));
         }
     }
