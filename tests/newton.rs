@@ -112,6 +112,15 @@ fn packing_of<const D: usize>(s: &msg::PackingState) -> Packing<D> {
     jamrec::protocol::packing_from_state::<D>(s)
 }
 
+fn contact_changes(msgs: &[Message]) -> Vec<&msg::ContactChange> {
+    msgs.iter()
+        .filter_map(|m| match m {
+            Message::Change(c) => Some(c),
+            _ => None,
+        })
+        .collect()
+}
+
 fn ladder_states(msgs: &[Message]) -> Vec<&msg::PackingState> {
     msgs.iter()
         .filter_map(|m| match m {
@@ -302,15 +311,22 @@ fn eig_pair<const D: usize>(mut p: Packing<D>, alpha: f64) -> (f64, f64) {
     let bb = Backbone::new(&obs, p.sim_box.volume());
     let factor = PinnedFactor::new(&bb).expect("stable");
     let (lam, _, _) = lowest_eigenvalue(&bb, &factor, 2000, 1e-14);
+    let ev = dense_backbone_eigenvalues(&bb, &obs.rattler);
+    (lam, ev[D])
+}
+
+/// The eigenvalues of the backbone Hessian (rattlers' rows and columns
+/// dropped), ascending, by nalgebra's dense symmetric eigensolver.
+fn dense_backbone_eigenvalues<const D: usize>(bb: &Backbone<D>, rattler: &[bool]) -> Vec<f64> {
     let full = bb.dense_hessian();
-    let keep: Vec<usize> = (0..p.len()).filter(|&i| !obs.rattler[i]).collect();
+    let keep: Vec<usize> = (0..rattler.len()).filter(|&i| !rattler[i]).collect();
     let dim = D * keep.len();
     let sub = nalgebra::DMatrix::<f64>::from_fn(dim, dim, |r, c| {
         full[(D * keep[r / D] + r % D, D * keep[c / D] + c % D)]
     });
     let mut ev: Vec<f64> = sub.symmetric_eigen().eigenvalues.iter().copied().collect();
     ev.sort_by(f64::total_cmp);
-    (lam, ev[D])
+    ev
 }
 
 #[test]
@@ -587,13 +603,7 @@ fn newton_protocol_crosses_instabilities_without_ping_pong_or_step_caps() {
         .count();
     assert_eq!(ladder, 13, "every target 1e-6 .. 1e-2 accepted");
     assert!(steps < 3_000, "{steps} compression steps");
-    let all: Vec<&msg::ContactChange> = msgs
-        .iter()
-        .filter_map(|m| match m {
-            Message::Change(c) => Some(c),
-            _ => None,
-        })
-        .collect();
+    let all = contact_changes(&msgs);
     let instabilities = all
         .iter()
         .filter(|c| c.event == msg::ChangeEvent::Instability as i32)
@@ -637,15 +647,8 @@ fn dense_lowest_ratio<const D: usize>(s: &msg::PackingState, alpha: f64) -> f64 
     let mut ff = common::field(&p, alpha);
     let obs = Observables::measure(&p, &mut ff);
     let bb = Backbone::new(&obs, p.sim_box.volume());
-    let full = bb.dense_hessian();
-    let keep: Vec<usize> = (0..p.len()).filter(|&i| !obs.rattler[i]).collect();
-    let dim = D * keep.len();
-    let sub = nalgebra::DMatrix::<f64>::from_fn(dim, dim, |r, c| {
-        full[(D * keep[r / D] + r % D, D * keep[c / D] + c % D)]
-    });
-    let mut ev: Vec<f64> = sub.symmetric_eigen().eigenvalues.iter().copied().collect();
-    ev.sort_by(f64::total_cmp);
-    ev[D] / ev[dim - 1]
+    let ev = dense_backbone_eigenvalues(&bb, &obs.rattler);
+    ev[D] / ev[ev.len() - 1]
 }
 
 #[test]
@@ -663,13 +666,7 @@ fn an_opening_that_takes_the_backbones_stability_is_one_jump_change() {
     r.protocol.mode = ProtocolMode::Newton;
     r.no_timings = true;
     let msgs = run::<2>(&r);
-    let all: Vec<&msg::ContactChange> = msgs
-        .iter()
-        .filter_map(|m| match m {
-            Message::Change(c) => Some(c),
-            _ => None,
-        })
-        .collect();
+    let all = contact_changes(&msgs);
     assert!(all.len() > 10, "{} changes", all.len());
     let mut worst = f64::INFINITY;
     for c in &all {
