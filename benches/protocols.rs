@@ -96,12 +96,17 @@ struct Outcome {
     g: Vec<f64>,
 }
 
-fn run<const D: usize>(params: &RunParams) -> Outcome {
+/// The messages of one trajectory, run into memory, and its wall time.
+fn timed<const D: usize>(params: &RunParams) -> (Vec<Message>, f64) {
     let mut sink = MemorySink::new();
     let t0 = Instant::now();
     run_trajectory::<D>(params, &mut sink).expect("trajectory runs");
-    let secs = t0.elapsed().as_secs_f64();
-    outcome(sink.into_messages(), secs)
+    (sink.into_messages(), t0.elapsed().as_secs_f64())
+}
+
+fn run<const D: usize>(params: &RunParams) -> Outcome {
+    let (msgs, secs) = timed::<D>(params);
+    outcome(msgs, secs)
 }
 
 /// The reference trajectory of `params`, from `dir` when it holds it (a
@@ -109,7 +114,7 @@ fn run<const D: usize>(params: &RunParams) -> Outcome {
 /// time beside it in `.secs`), else run and stored there. The reference
 /// protocol is deterministic, so a change to the Newton protocol can be
 /// compared again without rerunning it; the speed-up is then taken across
-/// two runs (the header of the summary says so).
+/// two runs (the row's `ref_cached` says so).
 fn reference<const D: usize>(params: &RunParams, dir: Option<&Path>) -> (Outcome, bool) {
     let Some(dir) = dir else {
         return (run::<D>(params), false);
@@ -130,11 +135,7 @@ fn reference<const D: usize>(params: &RunParams, dir: Option<&Path>) -> (Outcome
             return (outcome(rec.messages, secs), true);
         }
     }
-    let mut sink = MemorySink::new();
-    let t0 = Instant::now();
-    run_trajectory::<D>(params, &mut sink).expect("trajectory runs");
-    let secs = t0.elapsed().as_secs_f64();
-    let msgs = sink.into_messages();
+    let (msgs, secs) = timed::<D>(params);
     std::fs::create_dir_all(dir).expect("--reference-dir: creatable");
     let options = McapOptions {
         flush_secs: None,

@@ -62,7 +62,10 @@ impl Default for NewtonParams {
 /// How Newton's method ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum NewtonStatus {
-    /// Force balance within the floor criterion.
+    /// Force balance within the floor criterion. Not a test of stability:
+    /// the state it ends on is not factored (a saddle just past a contact
+    /// opening converges too; the Newton protocol checks a change's upper
+    /// end itself, `protocol::refine`).
     Converged,
     /// No step decreased the force any more, above `accept_floor_units`.
     Stalled,

@@ -162,23 +162,17 @@ pub fn escape<const D: usize>(
 }
 
 /// Whether `trial` is a stable state: its pinned backbone Hessian is
-/// positive definite (one Cholesky factorization; the caller counts it).
-/// A state without a backbone (unjammed) has nothing to be unstable.
-#[must_use]
-pub fn stable<const D: usize>(trial: &Trial<D>) -> bool {
+/// positive definite. A state without a backbone (unjammed) has nothing to
+/// be unstable. The one Cholesky factorization is counted with `trial`, so
+/// that the step message carries it and a resumed run counts the same.
+fn check_stable<const D: usize>(ctx: &mut Context<'_, D>, trial: &mut Trial<D>) -> bool {
+    ctx.counters.factorizations += 1;
+    trial.factorizations += 1;
     let bb = crate::elastic::Backbone::new(&trial.obs, trial.packing.sim_box.volume());
     match crate::elastic::PinnedFactor::new(&bb) {
         Ok(_) | Err(crate::elastic::HessianError::NoBackbone) => true,
         Err(_) => false,
     }
-}
-
-/// [`stable`], its factorization counted with `trial` (so that the step
-/// message carries it and a resumed run counts the same).
-fn check_stable<const D: usize>(ctx: &mut Context<'_, D>, trial: &mut Trial<D>) -> bool {
-    ctx.counters.factorizations += 1;
-    trial.factorizations += 1;
-    stable(trial)
 }
 
 fn record<const D: usize>(out: &mut Refinement, a: &Anchored<D>, b: &Anchored<D>) {
