@@ -934,3 +934,123 @@ fn alpha_above_two_records_the_seed_and_switch_and_brackets_the_way_to_the_first
         "no trajectory changed network before its first target"
     );
 }
+
+/// FIRE from `start` to its own stop, then Newton at fixed network (the
+/// protocol's full relaxation, written out from the library's parts): the
+/// state, its backbone network and FIRE's iterations.
+fn relax_fire_newton<const D: usize>(
+    mut start: Packing<D>,
+    alpha: f64,
+) -> (Packing<D>, Vec<(u32, u32)>, u64) {
+    let mut ff = common::field(&start, alpha);
+    let r = minimize(&mut start, &mut ff, &FireParams::default());
+    newton_polish(&mut start, &mut ff, &NewtonParams::default());
+    let net = Observables::measure(&start, &mut ff).network();
+    (start, net, r.iterations)
+}
+
+#[test]
+fn a_fold_is_left_along_its_soft_mode_to_one_state_whatever_the_push() {
+    // 2D N = 32, alpha 2, seed 1 (the instability test's trajectory): every
+    // instability whose lower end sits just below a fold of its family (the
+    // soft mode is the tangent's direction, `fold_push` is Some; 2 here, at
+    // P = 4.1e-4 and 6.4e-3). At such a lower end: the lowest non-trivial
+    // eigenvalue is small against the largest (dense eigensolver); the push
+    // points the way the family was moving (finite difference of the family
+    // below it in phi); and a full relaxation (FIRE, then Newton) at the
+    // recorded upper end's phi reaches the recorded upper end's network
+    // from pushes of 1e-4 to 100 times the protocol's amplitude, and from
+    // a small push backwards (past a fold the flow along the soft mode is
+    // one way on both sides). Unpushed, from the affine compression alone,
+    // FIRE crawls off the marginal state on rounding-level forces, and where
+    // it goes then depends on its own adaptive step: at both folds here
+    // another network (measured while writing this test: 727 and 620 FIRE
+    // iterations unpushed, 1,938 and 1,571 pushed; the push buys a
+    // destination, not speed).
+    let alpha = 2.0;
+    let mut r = small_run(2, 32, alpha, 1, ProtocolMode::Newton);
+    r.protocol.pressure_max = 1e-2;
+    r.protocol.per_decade = 3;
+    let msgs = run::<2>(&r);
+    let all = contact_changes(&msgs);
+    let mut folds = 0;
+    for c in all
+        .iter()
+        .filter(|c| c.event == msg::ChangeEvent::Instability as i32)
+    {
+        let lower = packing_of::<2>(c.lower.as_ref().expect("lower end"));
+        let upper = packing_of::<2>(c.upper.as_ref().expect("upper end"));
+        let mut ff = common::field(&lower, alpha);
+        let obs = Observables::measure(&lower, &mut ff);
+        let Some(push) = jamrec::elastic::fold_push(&lower, &obs) else {
+            continue;
+        };
+        folds += 1;
+        let bb = Backbone::new(&obs, lower.sim_box.volume());
+        let ev = dense_backbone_eigenvalues(&bb, &obs.rattler);
+        let ratio = ev[2] / ev[ev.len() - 1];
+        assert!(
+            ratio > 0.0 && ratio < 1e-2,
+            "change {}: lowest / largest eigenvalue {ratio:.3e} at a fold",
+            c.change_index
+        );
+        // The family a little below, by its own tangent and Newton; the
+        // non-affine part of the motion from there to the lower end.
+        let h = 1e-7;
+        let below = follow_family(
+            &lower,
+            &mut ff,
+            lower.phi() * (1.0 - h),
+            &NewtonParams::default(),
+        )
+        .expect("the family continues below a fold");
+        let ratio_l = lower.sim_box.box_len / below.sim_box.box_len;
+        let mut motion: Vec<Vector<2>> = lower
+            .positions
+            .iter()
+            .zip(&below.positions)
+            .map(|(x, y)| lower.sim_box.min_image(*x - *y * ratio_l))
+            .collect();
+        mean_removed(&mut motion, &obs.rattler);
+        let along: f64 = motion
+            .iter()
+            .zip(&push.displacement)
+            .map(|(m, p)| m.dot(p))
+            .sum();
+        assert!(
+            along > 0.0,
+            "change {}: the push points against the family's motion ({along:.3e})",
+            c.change_index
+        );
+        let mut ffu = common::field(&upper, alpha);
+        let recorded = Observables::measure(&upper, &mut ffu).network();
+        for factor in [1e-4, 1e-2, 1.0, 1e2, -1e-2] {
+            let mut scaled = push.clone();
+            for d in &mut scaled.displacement {
+                *d *= factor;
+            }
+            let (_, net, iterations) = relax_fire_newton(scaled.apply(&lower, upper.phi()), alpha);
+            assert_eq!(
+                net, recorded,
+                "change {}: a push {factor:e} times the protocol's goes elsewhere",
+                c.change_index
+            );
+            eprintln!(
+                "change {} at P {:.4e}: lambda_min / largest {ratio:.2e}, alignment {:.3}; push \
+                 x {factor:e}: {iterations} FIRE iterations",
+                c.change_index,
+                c.lower.as_ref().expect("lower").pressure,
+                push.alignment
+            );
+        }
+        let mut plain = lower.clone();
+        plain.scale_to_phi(upper.phi());
+        let (_, net, iterations) = relax_fire_newton(plain, alpha);
+        eprintln!(
+            "change {}: unpushed {iterations} FIRE iterations, {} the recorded network",
+            c.change_index,
+            if net == recorded { "to" } else { "not to" }
+        );
+    }
+    assert!(folds >= 2, "{folds} folds among {} changes", all.len());
+}

@@ -105,9 +105,14 @@ pub fn bracket_interval<const D: usize>(
             if undoes_last {
                 let before = last.as_ref().map(|l| l.0.clone()).unwrap_or_default();
                 cut = Cut::new(start.clone(), hi.clone());
-                let (upper, steps) = escape(ctx, &start, hi, *change_index as u32, &|net| {
-                    *net != net_a && *net != before
-                })?;
+                let (upper, steps) = escape(
+                    ctx,
+                    &start,
+                    hi,
+                    *change_index as u32,
+                    &|net| *net != net_a && *net != before,
+                    false,
+                )?;
                 cut.steps = steps;
                 if let Some(u) = upper {
                     cut.b = u;

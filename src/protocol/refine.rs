@@ -26,7 +26,10 @@
 //!   is `b`; otherwise the state at the upper bound is relaxed in full (FIRE,
 //!   then Newton) and becomes `b` (if it still has `N_a`, the search goes on
 //!   above it; if it stopped on the saddle past the event, [`escape`] steps
-//!   on until FIRE leaves it). A contact that opens and takes the backbone's
+//!   on until FIRE leaves it). Past a fold (Newton found no state at the
+//!   upper bound, and `a`'s soft mode is its tangent's direction) every such
+//!   relaxation starts from `a`'s state pushed along the soft mode, the way
+//!   the family was moving ([`crate::elastic::fold_push`]). A contact that opens and takes the backbone's
 //!   stability with it is so one jump change from the state before the
 //!   opening to the relaxed state, not an opening onto a saddle followed by
 //!   an instability at the same phi;
@@ -44,7 +47,7 @@ use super::bracket::Anchored;
 use super::context::Context;
 use super::messages::{StepLabel, displacements, max_norm_backbone, step_message};
 use super::{ProtocolError, Trial};
-use crate::elastic::NewtonStatus;
+use crate::elastic::{FoldPush, NewtonStatus};
 use crate::msg;
 
 /// Target width of a located change, in ulps of phi.
@@ -117,23 +120,32 @@ pub const REFINE_MAX_RESTARTS: u32 = 2;
 /// Past an instability at `from`'s phi, where FIRE started a few ulps above
 /// stays on the marginal state: relaxes `from` compressed by
 /// [`ESCAPE_FIRST_STEP`], ten times more each try, below `hi`'s phi, until
-/// the state reached has a network that `left` accepts. Returns it (if any)
-/// and the trials run; each is emitted as a compression step.
+/// the state reached has a network that `left` accepts. With `fold` (the
+/// instability is a fold of `from`'s family: Newton found no state on it
+/// above) each start is pushed along `from`'s soft mode, if it has one
+/// ([`crate::elastic::fold_push`]). Returns the state (if any) and the
+/// trials run; each is emitted as a compression step.
 pub fn escape<const D: usize>(
     ctx: &mut Context<'_, D>,
     from: &Anchored<D>,
     hi: &Anchored<D>,
     target_index: u32,
     left: &dyn Fn(&crate::energy::ContactNetwork) -> bool,
+    fold: bool,
 ) -> Result<(Option<Anchored<D>>, u32), ProtocolError> {
     let phi0 = from.trial.phi();
     let mut step = ESCAPE_FIRST_STEP;
     let mut trials = 0;
+    let push = if fold {
+        fold_push_of(ctx, &from.trial)
+    } else {
+        None
+    };
     while phi0 * (1.0 + step) < hi.trial.phi() {
         let phi = phi0 * (1.0 + step);
-        let mut packing = from.trial.packing.clone();
-        packing.scale_to_phi(phi);
-        let mut trial = ctx.relax(packing, false)?;
+        let mut trial = ctx.relax(start_past(&from.trial, phi, push.as_ref()), false)?;
+        // The push's factorization counts with the first trial.
+        trial.factorizations += u32::from(fold && trials == 0);
         let clock = ctx.next_step();
         // Away means on a network `left` accepts and stable: FIRE can also
         // stop on the saddle past an instability (Newton converges there).
@@ -159,6 +171,32 @@ pub fn escape<const D: usize>(
         step *= 10.0;
     }
     Ok((None, trials))
+}
+
+/// The start of a relaxation at `phi` past the event above `from`: `from`
+/// compressed affinely, pushed along its soft mode past a fold.
+fn start_past<const D: usize>(
+    from: &Trial<D>,
+    phi: f64,
+    push: Option<&FoldPush<D>>,
+) -> crate::space::Packing<D> {
+    match push {
+        Some(p) => p.apply(&from.packing, phi),
+        None => {
+            let mut packing = from.packing.clone();
+            packing.scale_to_phi(phi);
+            packing
+        }
+    }
+}
+
+/// The push past a fold ahead of `from` ([`crate::elastic::fold_push`]);
+/// its factorization is counted in the run's counters here and with the
+/// trial it starts by the caller (`trial.factorizations += 1`), so that a
+/// resumed run counts the same.
+fn fold_push_of<const D: usize>(ctx: &mut Context<'_, D>, from: &Trial<D>) -> Option<FoldPush<D>> {
+    ctx.counters.factorizations += 1;
+    crate::elastic::fold_push(&from.packing, &from.obs)
 }
 
 /// Whether `trial` is a stable state: its pinned backbone Hessian is
@@ -222,6 +260,10 @@ pub fn refine_in_phi<const D: usize>(
     // per trial, until one leaves `N_a` (then bisection), instead of
     // bisecting down from `b` again.
     let mut gallop: Option<i32> = None;
+    // Newton found no state at `phi_hi` (neither on `N_a` nor another
+    // network): the family of `a` ends below it, a fold if `a`'s soft mode
+    // is the tangent's direction.
+    let mut hi_failed = false;
     loop {
         while phi_hi - a.trial.phi() > ulps * a.trial.phi() {
             if out.steps >= REFINE_MAX_STEPS {
@@ -346,6 +388,7 @@ pub fn refine_in_phi<const D: usize>(
                 fold_tried = false;
             } else {
                 phi_hi = phi;
+                hi_failed = r.status != NewtonStatus::Converged;
                 gallop = None;
                 // A point change's upper end if nothing closer to a turns
                 // up; an unstable state is relaxed in full below, and the
@@ -362,11 +405,16 @@ pub fn refine_in_phi<const D: usize>(
             *b = u;
             break;
         }
-        // The state just past the event: relaxed in full from a's state.
+        // The state just past the event: relaxed in full from a's state,
+        // pushed along its soft mode past a fold.
         if phi_hi < b.trial.phi() {
-            let mut packing = a.trial.packing.clone();
-            packing.scale_to_phi(phi_hi);
-            let mut trial = ctx.relax(packing, false)?;
+            let push = if hi_failed {
+                fold_push_of(ctx, &a.trial)
+            } else {
+                None
+            };
+            let mut trial = ctx.relax(start_past(&a.trial, phi_hi, push.as_ref()), false)?;
+            trial.factorizations += u32::from(hi_failed);
             let step = ctx.next_step();
             let on_a = ctx.bracket_network(&trial) == net_a;
             let settled = on_a || out.capped || check_stable(ctx, &mut trial);
@@ -397,7 +445,8 @@ pub fn refine_in_phi<const D: usize>(
                 softening = None;
                 fold_tried = false;
                 if restarts >= REFINE_MAX_RESTARTS {
-                    let (upper, steps) = escape(ctx, a, b, target_index, &|net| *net != net_a)?;
+                    let (upper, steps) =
+                        escape(ctx, a, b, target_index, &|net| *net != net_a, hi_failed)?;
                     out.steps += steps;
                     if let Some(u) = upper {
                         *b = u;
@@ -407,6 +456,7 @@ pub fn refine_in_phi<const D: usize>(
                 }
                 restarts += 1;
                 phi_hi = b.trial.phi();
+                hi_failed = false;
                 gallop = Some(0);
                 continue;
             }
@@ -425,7 +475,8 @@ pub fn refine_in_phi<const D: usize>(
                     // FIRE, then Newton, stopped on the saddle just past the
                     // event (a contact opened and the backbone lost the
                     // stability it gave): step past it until FIRE leaves.
-                    let (upper, steps) = escape(ctx, a, b, target_index, &|net| *net != net_a)?;
+                    let (upper, steps) =
+                        escape(ctx, a, b, target_index, &|net| *net != net_a, hi_failed)?;
                     out.steps += steps;
                     *b = match upper {
                         Some(u) => {
