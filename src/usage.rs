@@ -3,6 +3,21 @@
 
 use std::process::ExitCode;
 
+/// The exit codes of both binaries (README, *Exit codes*); 0 is success.
+pub mod exit {
+    /// The command failed: a run (its recording is kept, ending in
+    /// `/run/end`), an analysis, or writing an output.
+    pub const FAILED: u8 = 1;
+    /// Bad input: an invalid flag or value, a malformed config, packing or
+    /// study file, an unusable recording, an existing output without
+    /// `--force`; nothing is written.
+    pub const BAD_INPUT: u8 = 2;
+    /// Damaged recordings: `jamrec inspect` found damage; `jamreplay`
+    /// produced its output but used some recordings up to their damage or
+    /// skipped them.
+    pub const DAMAGED: u8 = 3;
+}
+
 /// Parses the command line into `T`. `--help` and `--version` print and exit
 /// 0; a usage error prints `error: <clap's message up to its usage block, on
 /// one line> (see --help)` and exits 2.
@@ -15,7 +30,7 @@ pub fn parse_or_exit<T: clap::Parser>() -> Result<T, ExitCode> {
         }
         Err(e) => {
             eprintln!("error: {} (see --help)", one_line(&e.to_string()));
-            Err(ExitCode::from(2))
+            Err(ExitCode::from(exit::BAD_INPUT))
         }
     }
 }

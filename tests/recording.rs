@@ -412,3 +412,94 @@ fn a_killed_run_is_read_back_and_resumed_to_the_same_messages() {
         "resumed after SIGKILL",
     );
 }
+
+#[test]
+fn a_state_with_an_unknown_minimizer_status_is_not_resumed() {
+    // Before, an unspecified (0) or unknown (99) status read back as
+    // `Converged`; now the resume point names the state and the code.
+    let params = small_params(5);
+    let mut live = MemorySink::new();
+    run_trajectory::<2>(&params, &mut live).expect("run");
+    let live = live.into_messages();
+    assert!(resume_point::<2>(&live, &params, None).is_ok());
+    for code in [0, 99] {
+        let mut damaged = live.clone();
+        let last = damaged
+            .iter_mut()
+            .rev()
+            .find_map(|m| match m {
+                Message::State(s) if s.phase == msg::Phase::Ladder as i32 => Some(s),
+                _ => None,
+            })
+            .expect("a ladder state");
+        last.minimizer_status = code;
+        let k = last.state_index;
+        let err = resume_point::<2>(&damaged, &params, None)
+            .err()
+            .unwrap_or_else(|| panic!("status {code} accepted"))
+            .to_string();
+        assert!(
+            err.contains(&format!("state {k}: unknown minimizer status {code}")),
+            "{err}"
+        );
+    }
+}
+
+#[test]
+fn a_failed_run_counts_the_states_and_changes_it_recorded() {
+    // A run resumed from its second ladder state with a cap of one
+    // compression step per target (the Newton protocol takes about four):
+    // it fails at a later target, and its `/run/end` counts the ladder
+    // states and the changes its recording holds, the resumed prefix's
+    // included (it reported 0 and 0).
+    let dir = jamrec::scratch::tempdir().expect("tempdir");
+    let params = small_params(5);
+    let (_, live) = record(dir.path(), &params);
+    let Some(Message::Header(h)) = live.first() else {
+        panic!("no header first");
+    };
+    let mut capped = params_from_header(h).expect("params");
+    let point = resume_point::<2>(&live, &capped, Some(1)).expect("point");
+    capped.protocol.max_steps_per_target = 1;
+    let mut sink = MemorySink::new();
+    let err = resume_trajectory::<2>(&capped, &mut sink, point);
+    assert!(err.is_err(), "the capped run failed");
+    let msgs = sink.into_messages();
+    let states = msgs
+        .iter()
+        .filter(|m| matches!(m, Message::State(s) if s.phase == msg::Phase::Ladder as i32))
+        .count() as u64;
+    let changes = msgs
+        .iter()
+        .filter(|m| matches!(m, Message::Change(_)))
+        .count() as u64;
+    let Some(Message::End(end)) = msgs.last() else {
+        panic!("no /run/end");
+    };
+    assert_eq!(end.status, msg::RunStatus::Failed as i32);
+    assert!(end.message.contains("target"), "{}", end.message);
+    assert!(states >= 2, "{states} states before the failure");
+    assert_eq!(end.n_states, states, "states recorded");
+    assert_eq!(end.n_changes, changes, "changes recorded");
+}
+
+#[test]
+fn a_header_with_another_neighbour_skin_is_refused() {
+    // The skin is written into the header and was never read back: a
+    // recording made with another one resumed silently with this build's.
+    let params = small_params(5);
+    let mut live = MemorySink::new();
+    run_trajectory::<2>(&params, &mut live).expect("run");
+    let Some(Message::Header(h)) = live.messages().first().cloned() else {
+        panic!("no header first");
+    };
+    assert_eq!(h.fire.as_ref().expect("fire").neighbor_skin_permille, 300);
+    assert!(params_from_header(&h).is_ok());
+    let mut other = h.clone();
+    other.fire.as_mut().expect("fire").neighbor_skin_permille = 500;
+    let err = params_from_header(&other)
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(err.contains("neighbour skin is 500 permille"), "{err}");
+}

@@ -282,6 +282,14 @@ fn bad_inputs_exit_2_with_one_line() {
     input_error(&run(JAMREPLAY, d, &["fit", "empty.mcap"]), "empty");
     input_error(&run(JAMREPLAY, d, &["bogus"]), "bogus");
     input_error(&run(JAMREPLAY, d, &["ensemble"]), "RUNS");
+    // `archive` and `report` write files: `--json` is refused, not ignored.
+    for cmd in ["archive", "report"] {
+        input_error(
+            &run(JAMREPLAY, d, &[cmd, "empty", "--out", "o", "--json"]),
+            "--json",
+        );
+        assert!(!d.join("o").exists(), "{cmd}: nothing written");
+    }
     for cmd in [
         "families",
         "changes",

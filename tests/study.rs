@@ -237,3 +237,29 @@ fn bad_study_files_exit_2_and_plan_prints_the_cost() {
         "{out}"
     );
 }
+
+#[test]
+fn a_manifest_that_cannot_be_written_fails_the_study_and_keeps_the_recordings() {
+    // `manifest.json` occupied by a non-empty directory: the rename onto it
+    // fails. Before, the error was dropped and the study exited 0.
+    let d = jamrec::scratch::tempdir().expect("tempdir");
+    let one = STUDY.replace(
+        "alphas = [2.0, 2.5]\ntrajectories = 3",
+        "alphas = [2.0]\ntrajectories = 1",
+    );
+    std::fs::write(d.path().join("study.toml"), one).expect("write");
+    let blocker = d.path().join("runs").join("manifest.json");
+    std::fs::create_dir_all(blocker.join("x")).expect("blocker");
+    let o = study(d.path(), &["--quiet"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("cannot write") && err.contains("manifest.json"),
+        "{err}"
+    );
+    assert_eq!(
+        payloads(&d.path().join("runs")).len(),
+        1,
+        "the recording is kept"
+    );
+}

@@ -76,6 +76,18 @@ pub enum ArchiveError {
         /// The cause.
         source: arrow::error::ArrowError,
     },
+    /// The run headers could not be written as JSON (the tables' metadata).
+    #[error("cannot write the run headers as JSON")]
+    Json {
+        /// The cause.
+        source: serde_json::Error,
+    },
+}
+
+/// The run headers of a group as one JSON array (the tables'
+/// `jamrec.run_headers` metadata).
+fn headers_json<T: serde::Serialize>(headers: &[T]) -> Result<String, ArchiveError> {
+    serde_json::to_string(headers).map_err(|source| ArchiveError::Json { source })
 }
 
 /// One recording to archive: its messages and its analysis.
@@ -108,11 +120,11 @@ pub fn write_archive(
     }
     let mut written = Vec::new();
     for (key, members) in groups {
-        let headers: Vec<serde_json::Value> = members
+        let headers: Vec<_> = members
             .iter()
-            .map(|m| serde_json::to_value(&m.analysis.trajectory.header).unwrap_or_default())
+            .map(|m| &m.analysis.trajectory.header)
             .collect();
-        let headers_json = serde_json::to_string(&headers).unwrap_or_default();
+        let headers_json = headers_json(&headers)?;
         for (name, table) in tables::tables(&members, key)? {
             let Some(batch) = record_batch(name, key, table, &headers_json)? else {
                 continue;
@@ -184,4 +196,27 @@ fn partition_columns(t: &mut Table, key: GroupKey, rows: usize) {
         "alpha_milli",
         Arc::new(Int32Array::from(vec![key.alpha_milli as i32; rows])),
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A value whose serialization fails.
+    struct Unwritable;
+
+    impl serde::Serialize for Unwritable {
+        fn serialize<S: serde::Serializer>(&self, _: S) -> Result<S::Ok, S::Error> {
+            Err(serde::ser::Error::custom("unwritable"))
+        }
+    }
+
+    #[test]
+    fn a_header_that_cannot_be_written_is_an_error_not_an_empty_string() {
+        assert!(matches!(
+            headers_json(&[Unwritable]),
+            Err(ArchiveError::Json { .. })
+        ));
+        assert_eq!(headers_json(&[1, 2]).expect("json"), "[1,2]");
+    }
 }

@@ -93,6 +93,16 @@ pub fn params_from_header(h: &msg::RunHeader) -> Result<RunParams, ProtocolError
         p.newton.max_steps = h.newton_max_steps;
         p.newton.accept_floor_units = h.newton_accept_floor_units;
     }
+    // The neighbour list's skin is not a run parameter (every run uses the
+    // default): a recording made with another one is not resumed with this.
+    let skin = (NeighborParams::default().skin * 1000.0).round() as u32;
+    if f.neighbor_skin_permille != 0 && f.neighbor_skin_permille != skin {
+        return Err(bad(format!(
+            "the header's neighbour skin is {} permille of the largest diameter; this build \
+             uses {skin}",
+            f.neighbor_skin_permille
+        )));
+    }
     p.fire = FireParams {
         dt_start: f.dt_start,
         dt_max: f.dt_max,
@@ -120,15 +130,20 @@ pub fn params_from_header(h: &msg::RunHeader) -> Result<RunParams, ProtocolError
     Ok(p)
 }
 
-fn status(code: i32) -> MinimizerStatus {
-    match msg::MinimizerStatus::try_from(code) {
+/// The minimizer status recorded with state `k`; an unspecified or unknown
+/// code is refused (a state's status is never guessed).
+fn status(code: i32, k: impl std::fmt::Display) -> Result<MinimizerStatus, ProtocolError> {
+    Ok(match msg::MinimizerStatus::try_from(code) {
+        Ok(msg::MinimizerStatus::Converged) => MinimizerStatus::Converged,
         Ok(msg::MinimizerStatus::Unjammed) => MinimizerStatus::Unjammed,
         Ok(msg::MinimizerStatus::IterationCap) => MinimizerStatus::IterationCap,
         Ok(msg::MinimizerStatus::PrecisionFloor) => MinimizerStatus::PrecisionFloor,
         Ok(msg::MinimizerStatus::Newton) => MinimizerStatus::Newton,
         Ok(msg::MinimizerStatus::Handoff) => MinimizerStatus::Handoff,
-        _ => MinimizerStatus::Converged,
-    }
+        Ok(msg::MinimizerStatus::Unspecified) | Err(_) => {
+            return Err(bad(format!("state {k}: unknown minimizer status {code}")));
+        }
+    })
 }
 
 /// Rebuilds the state of a recorded run after ladder state `from_state`
@@ -275,7 +290,7 @@ pub fn resume_point<const D: usize>(
     let mut field =
         ForceField::<D>::new(potential, packing.max_diameter(), NeighborParams::default());
     let report = FireReport {
-        status: status(s.minimizer_status),
+        status: status(s.minimizer_status, k)?,
         iterations: 0,
         energy: s.energy,
         mean_force_sq: s.mean_force_sq,

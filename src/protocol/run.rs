@@ -204,11 +204,21 @@ fn run_inner<const D: usize>(
             .ok_or_else(|| ProtocolError::InvalidParams("alpha".into()))?;
         ctx.field.set_potential(potential);
     }
-    let (rows, n_changes, failure) = match ladder(&mut ctx, packing, &targets, resume) {
-        Ok((rows, n)) => (rows, n, None),
+    // The states and changes recorded so far, kept when the ladder fails:
+    // the run's end counts what the recording holds.
+    let mut rows = Vec::new();
+    let mut n_changes = 0u64;
+    let failure = match ladder(
+        &mut ctx,
+        packing,
+        &targets,
+        resume,
+        (&mut rows, &mut n_changes),
+    ) {
+        Ok(()) => None,
         // A sink that fails cannot record the failure either.
         Err(e @ ProtocolError::Record(_)) => return Err(e),
-        Err(e) => (Vec::new(), 0, Some(e)),
+        Err(e) => Some(e),
     };
     let status = if failure.is_some() {
         msg::RunStatus::Failed
@@ -294,14 +304,17 @@ fn accept<const D: usize>(s: Search<D>) -> (Reached<D>, bool) {
     }
 }
 
-type LadderOut = (Vec<StateRow>, u64);
+/// The rows of the ladder states recorded and the count of changes
+/// recorded, filled as the ladder goes (a failure keeps them).
+type Recorded<'a> = (&'a mut Vec<StateRow>, &'a mut u64);
 
 fn ladder<const D: usize>(
     ctx: &mut Context<'_, D>,
     packing: Packing<D>,
     targets: &[f64],
     resume: Option<ResumePoint<D>>,
-) -> Result<LadderOut, ProtocolError> {
+    out: Recorded<'_>,
+) -> Result<(), ProtocolError> {
     if let Some(point) = resume {
         let ResumePoint {
             k,
@@ -311,6 +324,8 @@ fn ladder<const D: usize>(
             n_changes,
             ..
         } = point;
+        *out.0 = rows;
+        *out.1 = n_changes;
         let current = state.trial.clone();
         return ladder_from(
             ctx,
@@ -319,8 +334,7 @@ fn ladder<const D: usize>(
             current,
             Some(Below::Ladder(state)),
             slope,
-            rows,
-            n_changes,
+            out,
             0.0,
         );
     }
@@ -403,8 +417,7 @@ fn ladder<const D: usize>(
         current,
         switched.map(Below::Switched),
         slope,
-        Vec::with_capacity(targets.len()),
-        0,
+        out,
         first_dphi,
     )
 }
@@ -441,10 +454,9 @@ fn ladder_from<const D: usize>(
     mut current: Trial<D>,
     mut prev: Option<Below<D>>,
     mut slope: Option<f64>,
-    mut rows: Vec<StateRow>,
-    mut n_changes: u64,
+    (rows, n_changes): Recorded<'_>,
     first_dphi: f64,
-) -> Result<LadderOut, ProtocolError> {
+) -> Result<(), ProtocolError> {
     let p = &ctx.params.protocol;
     let mut skipped = 0u32;
     for (k, &target) in targets.iter().enumerate().skip(start) {
@@ -484,7 +496,7 @@ fn ladder_from<const D: usize>(
         skipped = 0;
         ctx.emit(state)?;
         let moduli = ctx.moduli(&r.accepted, label);
-        let row = StateRow {
+        rows.push(StateRow {
             index: k,
             target,
             pressure: r.accepted.pressure(),
@@ -496,14 +508,14 @@ fn ladder_from<const D: usize>(
             bulk: moduli.bulk,
             changes_below: 0,
             window_missed,
-        };
+        });
         ctx.emit(moduli)?;
         let here = Anchored {
             trial: r.accepted,
             target,
             step: r.step,
         };
-        let mut row = row;
+        let mut changes_below = 0;
         if let Some(Below::Ladder(prev)) = &prev {
             ctx.emit(displacement_field(
                 &prev.trial.packing,
@@ -512,8 +524,8 @@ fn ladder_from<const D: usize>(
                 k as u64,
             ))?;
             if p.bracket_changes && prev.trial.network() != here.trial.network() {
-                row.changes_below =
-                    bracket_interval(ctx, prev, &here, k as u64 - 1, k as u64, &mut n_changes)?;
+                changes_below =
+                    bracket_interval(ctx, prev, &here, k as u64 - 1, k as u64, n_changes)?;
             }
             slope = secant(
                 (prev.trial.phi(), prev.trial.pressure()),
@@ -522,17 +534,19 @@ fn ladder_from<const D: usize>(
         } else {
             if let Some(Below::Switched(sw)) = &prev {
                 if p.bracket_changes && sw.trial.network() != here.trial.network() {
-                    row.changes_below = bracket_interval(ctx, sw, &here, 0, 0, &mut n_changes)?;
+                    changes_below = bracket_interval(ctx, sw, &here, 0, 0, n_changes)?;
                 }
             }
             slope = r
                 .last_overshoot
                 .and_then(|o| secant((here.trial.phi(), here.trial.pressure()), o));
         }
-        rows.push(row);
+        if let Some(row) = rows.last_mut() {
+            row.changes_below = changes_below;
+        }
         ctx.flush()?;
         current = here.trial.clone();
         prev = Some(Below::Ladder(here));
     }
-    Ok((rows, n_changes))
+    Ok(())
 }

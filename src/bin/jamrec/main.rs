@@ -20,6 +20,7 @@ mod view_cmd;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use jamrec::usage::exit;
 
 /// Jammed soft-sphere packings: the compression protocol above jamming onset,
 /// exact shear and bulk moduli, and typed recordings of every step.
@@ -57,21 +58,21 @@ impl Failure {
     /// Bad input: exit code 2.
     pub fn input(error: impl Into<anyhow::Error>) -> Self {
         Self {
-            code: 2,
+            code: exit::BAD_INPUT,
             error: error.into(),
         }
     }
     /// A damaged recording, reported: exit code 3.
     pub fn damaged(error: impl Into<anyhow::Error>) -> Self {
         Self {
-            code: 3,
+            code: exit::DAMAGED,
             error: error.into(),
         }
     }
     /// A failed run: exit code 1.
     pub fn run(error: impl Into<anyhow::Error>) -> Self {
         Self {
-            code: 1,
+            code: exit::FAILED,
             error: error.into(),
         }
     }
@@ -104,7 +105,7 @@ fn main() -> ExitCode {
             .and_then(|c| c.command)
         {
             Some(c) => c,
-            None => return ExitCode::from(2),
+            None => return ExitCode::from(exit::BAD_INPUT),
         },
     };
     let result = match command {

@@ -258,10 +258,7 @@ fn write_manifest(out: &Path, jobs: &[Job]) -> std::io::Result<()> {
         })
         .collect();
     let tmp = out.join("manifest.json.tmp");
-    std::fs::write(
-        &tmp,
-        serde_json::to_string_pretty(&done).unwrap_or_default(),
-    )?;
+    std::fs::write(&tmp, serde_json::to_string_pretty(&done)?)?;
     std::fs::rename(tmp, out.join("manifest.json"))
 }
 
@@ -330,7 +327,7 @@ pub fn run(args: StudyArgs) -> Result<(), Failure> {
         .progress_chars("=> "),
     );
     let failures: Mutex<Vec<String>> = Mutex::new(Vec::new());
-    let manifest = Mutex::new(());
+    let manifest: Mutex<Option<String>> = Mutex::new(None);
     pool.install(|| {
         use rayon::prelude::*;
         mine.par_iter().for_each(|job| {
@@ -349,8 +346,15 @@ pub fn run(args: StudyArgs) -> Result<(), Failure> {
             }
             bar.finish_and_clear();
             overall.inc(1);
-            if let Ok(_g) = manifest.lock() {
-                let _ = write_manifest(&out, &jobs);
+            // One writer at a time; the first failed write ends the study
+            // with an error (the recordings themselves are complete).
+            let mut error = manifest
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
+            if let Err(e) = write_manifest(&out, &jobs) {
+                error.get_or_insert_with(|| {
+                    format!("cannot write {}: {e}", out.join("manifest.json").display())
+                });
             }
         });
     });
@@ -367,10 +371,13 @@ pub fn run(args: StudyArgs) -> Result<(), Failure> {
             s.index, s.count
         ))
     ))?;
+    let manifest_error = manifest
+        .into_inner()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     if failures.is_empty() {
-        Ok(())
+        manifest_error.map_or(Ok(()), |e| Err(Failure::run(anyhow::anyhow!(e))))
     } else {
-        for f in &failures {
+        for f in failures.iter().chain(&manifest_error) {
             eprintln!("failed: {f}");
         }
         Err(Failure::run(anyhow::anyhow!(

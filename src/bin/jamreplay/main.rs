@@ -19,6 +19,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
+use jamrec::usage::exit;
 
 /// Rebuild families, point/jump changes, G = G_f + G_r, fits and ensemble
 /// statistics from jamrec recordings.
@@ -29,15 +30,12 @@ struct Cli {
     command: Command,
 }
 
-/// Inputs and output format shared by every command.
+/// Inputs shared by every command.
 #[derive(Debug, Args)]
 pub struct Common {
     /// Recordings (.mcap, .mcap.partial) or directories of them
     #[arg(required = true, value_name = "RUNS")]
     pub runs: Vec<PathBuf>,
-    /// JSON on stdout instead of tables
-    #[arg(long)]
-    pub json: bool,
     /// Leave point changes out of G_r (PHYSICS.md 7 offers this for alpha > 2)
     #[arg(long)]
     pub exclude_point: bool,
@@ -47,18 +45,28 @@ pub struct Common {
     pub strict: bool,
 }
 
+/// Commands that print a table (or JSON) on stdout.
+#[derive(Debug, Args)]
+pub struct Table {
+    #[command(flatten)]
+    pub common: Common,
+    /// JSON on stdout instead of tables
+    #[arg(long)]
+    pub json: bool,
+}
+
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Geometrical families of each trajectory
-    Families(Common),
+    Families(Table),
     /// Contact changes, classified point or jump, with DeltaG
-    Changes(Common),
+    Changes(Table),
     /// G = G_f + G_r on every accepted state
-    Decompose(Common),
+    Decompose(Table),
     /// Per family: G = A P^e - B P (and G_a, G_n), P_0, G_0
-    Fit(Common),
+    Fit(Table),
     /// Ensemble means on the target grid, F(P), P_-, the p-norm fit of <G>
-    Ensemble(Common),
+    Ensemble(Table),
     /// Write the dataset: Parquet (zstd) or Arrow IPC tables, Hive partitions dim=/n=/alpha_milli=
     Archive(archive_cmd::ArchiveArgs),
     /// Write every figure the runs support (PNG + SVG), the tables and report.md
@@ -87,7 +95,7 @@ fn main() -> ExitCode {
         Ok(c) => c,
         Err(code) => return code,
     };
-    let (common, which) = match &cli.command {
+    let (table, which) = match &cli.command {
         Command::Archive(a) => return write_dir(&cli.command, &a.output),
         Command::Report(o) => return write_dir(&cli.command, o),
         Command::Families(c) => (c, report::Which::Families),
@@ -96,20 +104,27 @@ fn main() -> ExitCode {
         Command::Fit(c) => (c, report::Which::Fit),
         Command::Ensemble(c) => (c, report::Which::Ensemble),
     };
+    let common = &table.common;
     let runs = match load::load(&common.runs, !common.exclude_point, common.strict) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: {e:#}");
-            return ExitCode::from(2);
+            return ExitCode::from(exit::BAD_INPUT);
         }
     };
-    let text = report::render(which, &runs, common.json);
+    let text = match report::render(which, &runs, table.json) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            return ExitCode::from(exit::FAILED);
+        }
+    };
     use std::io::Write;
     let mut out = std::io::stdout().lock();
     match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
         Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
             eprintln!("error: cannot write the output: {e}");
-            ExitCode::from(1)
+            ExitCode::from(exit::FAILED)
         }
         _ => done(&runs),
     }
@@ -118,7 +133,7 @@ fn main() -> ExitCode {
 /// 0, or 3 when some recordings were damaged or skipped.
 fn done(runs: &load::Inputs) -> ExitCode {
     if runs.damaged() > 0 {
-        ExitCode::from(3)
+        ExitCode::from(exit::DAMAGED)
     } else {
         ExitCode::SUCCESS
     }
@@ -136,18 +151,18 @@ fn write_dir(command: &Command, o: &Output) -> ExitCode {
             "error: {} exists and is not empty (use --force)",
             o.out.display()
         );
-        return ExitCode::from(2);
+        return ExitCode::from(exit::BAD_INPUT);
     }
     let runs = match load::load(&o.common.runs, !o.common.exclude_point, o.common.strict) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: {e:#}");
-            return ExitCode::from(2);
+            return ExitCode::from(exit::BAD_INPUT);
         }
     };
     if let Err(e) = std::fs::create_dir_all(&o.out) {
         eprintln!("error: cannot create {}: {e}", o.out.display());
-        return ExitCode::from(1);
+        return ExitCode::from(exit::FAILED);
     }
     let result = match command {
         Command::Archive(a) => archive_cmd::archive(&runs.runs, a),
@@ -160,7 +175,7 @@ fn write_dir(command: &Command, o: &Output) -> ExitCode {
         }
         Err(e) => {
             eprintln!("error: {e:#}");
-            ExitCode::from(1)
+            ExitCode::from(exit::FAILED)
         }
     }
 }

@@ -3,6 +3,7 @@
 use std::collections::BTreeMap;
 use std::fmt::Write;
 
+use anyhow::Context as _;
 use jamrec::analysis::fit::{fit_family, fit_pnorm, fit_power_law, scales};
 use jamrec::analysis::{ChangeKind, GroupKey, grid, mean_se};
 use serde_json::{Value, json};
@@ -43,7 +44,7 @@ fn run_label(r: &Loaded) -> String {
 /// JSON as entries `{"path", "run_id": null, "skipped": reason}` of the
 /// runs array (`ensemble`: a `skipped` array beside `groups`), in tables as
 /// a `skipped` line each after a `damaged` line for each damaged run used.
-pub fn render(which: Which, inputs: &Inputs, as_json: bool) -> String {
+pub fn render(which: Which, inputs: &Inputs, as_json: bool) -> anyhow::Result<String> {
     let runs = &inputs.runs;
     let mut value = match which {
         Which::Families => families(runs),
@@ -54,7 +55,7 @@ pub fn render(which: Which, inputs: &Inputs, as_json: bool) -> String {
     };
     list_skipped(&mut value, &inputs.skipped);
     if as_json {
-        return serde_json::to_string_pretty(&value).unwrap_or_else(|_| "null".into()) + "\n";
+        return Ok(pretty_json(&value)? + "\n");
     }
     let mut text = table(which, runs, &value);
     for r in runs.iter().filter(|r| r.damaged) {
@@ -64,7 +65,12 @@ pub fn render(which: Which, inputs: &Inputs, as_json: bool) -> String {
     for s in &inputs.skipped {
         let _ = writeln!(text, "skipped {}: {}", s.path.display(), s.reason);
     }
-    text
+    Ok(text)
+}
+
+/// `value` as pretty JSON; a failure is an error, not a `null` output.
+fn pretty_json(value: &Value) -> anyhow::Result<String> {
+    serde_json::to_string_pretty(value).context("cannot write the output as JSON")
 }
 
 /// Adds the skipped files to a command's JSON.
@@ -123,13 +129,7 @@ fn changes(runs: &[Loaded]) -> Value {
                     "damage": r.damage,
                     "n_point": points,
                     "n_jump": c.len() - points,
-                    "changes": c.iter().map(|x| {
-                        let mut v = serde_json::to_value(x).unwrap_or(Value::Null);
-                        for k in ["slope", "delta_g", "max_displacement", "pressure_lower", "pressure_upper"] {
-                            if v.get(k).is_some_and(Value::is_null) { v[k] = Value::Null; }
-                        }
-                        v
-                    }).collect::<Vec<_>>(),
+                    "changes": c,
                 })
             })
             .collect(),
@@ -549,20 +549,20 @@ pub fn write_report(inputs: &Inputs, out: &std::path::Path) -> anyhow::Result<St
     ] {
         std::fs::write(
             tables.join(format!("{name}.json")),
-            render(which, inputs, true),
+            render(which, inputs, true)?,
         )?;
         std::fs::write(
             tables.join(format!("{name}.txt")),
-            render(which, inputs, false),
+            render(which, inputs, false)?,
         )?;
     }
     let figures = crate::figures::write_figures(runs, &out.join("figures"))?;
     md.push_str("## Ensemble\n\n```\n");
-    md.push_str(&render(Which::Ensemble, inputs, false));
+    md.push_str(&render(Which::Ensemble, inputs, false)?);
     md.push_str("```\n\n## Families and fits\n\n```\n");
-    md.push_str(&render(Which::Fit, inputs, false));
+    md.push_str(&render(Which::Fit, inputs, false)?);
     md.push_str("```\n\n## Contact changes\n\n```\n");
-    md.push_str(&render(Which::Changes, inputs, false));
+    md.push_str(&render(Which::Changes, inputs, false)?);
     md.push_str("```\n\n## Figures\n\n");
     for f in &figures {
         let rel = |p: &std::path::Path| p.strip_prefix(out).unwrap_or(p).display().to_string();
