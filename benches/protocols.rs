@@ -49,13 +49,16 @@ fn max_backbone_norm<const D: usize>(mut v: Vec<Vector<D>>, rattler: &[bool]) ->
 /// reference state: the largest backbone deviation of the positions with the
 /// mean displacement removed, and the tolerance max(1e-9 sigma_s, 10 |M^+ F|)
 /// with `M^+ F` the reference state's own residual (its distance from its
-/// exact minimum, the pinned-Hessian solve of its net forces). `None` when
-/// the family cannot be followed (no factorizable Hessian, Newton fails).
+/// exact minimum, the pinned-Hessian solve of its net forces); then, for
+/// the report of a miss, that residual and the followed Newton state's
+/// own. `None`
+/// when the family cannot be followed (no factorizable Hessian, Newton
+/// fails).
 fn positions_agree<const D: usize>(
     reference: &msg::PackingState,
     newton: &msg::PackingState,
     alpha: f64,
-) -> Option<(f64, f64)> {
+) -> Option<(f64, f64, f64, f64)> {
     let potential = PowerLaw::new(alpha)?;
     let r: Packing<D> = packing_from_state(reference);
     let p: Packing<D> = packing_from_state(newton);
@@ -78,9 +81,12 @@ fn positions_agree<const D: usize>(
         .zip(&q.positions)
         .map(|(a, b)| r.sim_box.min_image(*a - *b))
         .collect();
+    let own = max_backbone_norm(residual_displacement(&q, &mut field)?, &obs.rattler);
     Some((
         max_backbone_norm(diff, &rattler),
         (10.0 * residual).max(1e-9),
+        residual,
+        own,
     ))
 }
 
@@ -373,9 +379,18 @@ fn compare(
             positions_agree::<3>(sa, sb, alpha)
         };
         positions_compared += 1;
-        if let Some((dev, tol)) = cmp {
+        if let Some((dev, tol, residual, own)) = cmp {
             positions_ok += usize::from(dev <= tol);
             positions_worst = positions_worst.max(dev / tol);
+            if dev > tol {
+                eprintln!(
+                    "positions miss: d {dim} N {n} alpha {alpha} seed {seed} state {k} (P \
+                     {:.4e}): deviation {dev:.3e} > tolerance {tol:.3e} (reference residual \
+                     {residual:.3e}, the followed Newton state's own {own:.3e}; lowest \
+                     eigenvalue {:.3e})",
+                    sa.pressure, sa.lambda_min
+                );
+            }
         } else {
             positions_worst = f64::INFINITY;
         }

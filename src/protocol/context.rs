@@ -265,7 +265,12 @@ impl<const D: usize> Context<'_, D> {
             t.packing.sim_box.volume(),
             &crate::elastic::ModuliParams::default(),
         );
-        if m.solver != crate::elastic::SolverKind::Cholesky {
+        // A state without a backbone (a change end after a collapse) has G
+        // = 0 with no solver: not a fallback. The resumed count (resume.rs)
+        // uses the same rule on the recorded messages.
+        if m.solver != crate::elastic::SolverKind::Cholesky
+            && !(m.solver == crate::elastic::SolverKind::None && m.g == 0.0)
+        {
             self.counters.solver_fallbacks += 1;
         }
         let p = &self.params.protocol;

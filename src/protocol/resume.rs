@@ -209,7 +209,10 @@ pub fn resume_point<const D: usize>(
     let mut last_overshoot0: Option<(f64, f64)> = None;
     let mut states: Vec<&msg::PackingState> = Vec::new();
     let count_moduli = |m: &msg::Moduli, c: &mut Counters| {
-        if m.solver != msg::Solver::SparseCholesky as i32 {
+        // As `Context::moduli`: a state without a backbone is no fallback.
+        if m.solver != msg::Solver::SparseCholesky as i32
+            && !(m.solver == msg::Solver::None as i32 && m.g == 0.0)
+        {
             c.solver_fallbacks += 1;
         }
     };
