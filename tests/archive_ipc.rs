@@ -12,7 +12,8 @@ use arrow::compute::concat_batches;
 use arrow::ipc::reader::FileReader;
 use arrow::record_batch::RecordBatch;
 use jamrec::analysis::archive::{
-    ArchiveInput, ArchiveOptions, Compression, Format, RUN_HEADERS_KEY, TABLE_KEY, write_archive,
+    ArchiveInput, ArchiveOptions, Compression, Format, RUN_HEADERS_KEY, RecordingRows, TABLE_KEY,
+    write_archive,
 };
 use jamrec::analysis::{RunAnalysis, analyze};
 use jamrec::msg;
@@ -86,11 +87,13 @@ fn read_parquet(path: &Path) -> RecordBatch {
 #[test]
 fn the_arrow_ipc_archive_equals_the_parquet_archive() {
     let runs = recordings();
+    let rows: Vec<RecordingRows> = runs.iter().map(|(_, m, _)| RecordingRows::of(m)).collect();
     let inputs: Vec<ArchiveInput<'_>> = runs
         .iter()
-        .map(|(path, messages, analysis)| ArchiveInput {
+        .zip(&rows)
+        .map(|((path, _, analysis), rows)| ArchiveInput {
             path,
-            messages,
+            rows,
             analysis,
             complete: true,
         })

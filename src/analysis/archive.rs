@@ -7,7 +7,10 @@
 //! Vectors are fixed-size lists (the stress tensor: `d*d`; positions: a list
 //! of `d`-lists).
 //!
-//! The tables are built once ([`tables`]) and written in one of two
+//! A recording's messages are needed only for what [`RecordingRows`] keeps
+//! of them, so a reader of many recordings can drop each one's messages as
+//! soon as it has analysed it. The tables are built once ([`tables`]) per
+//! partition and written in one of two
 //! [`Format`]s: Parquet (zstd by default; the metadata as the file's
 //! key-value metadata) or Arrow IPC files (`.arrow`, the Feather v2 format;
 //! uncompressed by default so readers can memory-map them; the metadata as
@@ -19,10 +22,12 @@ mod atomic;
 mod format;
 mod ipc_writer;
 mod parquet_writer;
+mod rows;
 mod table;
 mod tables;
 
 pub use format::{ArchiveOptions, Compression, Format};
+pub use rows::RecordingRows;
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -90,12 +95,13 @@ fn headers_json<T: serde::Serialize>(headers: &[T]) -> Result<String, ArchiveErr
     serde_json::to_string(headers).map_err(|source| ArchiveError::Json { source })
 }
 
-/// One recording to archive: its messages and its analysis.
+/// One recording to archive: the rows kept of its messages and its
+/// analysis.
 pub struct ArchiveInput<'a> {
     /// Where it was read from.
     pub path: &'a Path,
-    /// Its messages.
-    pub messages: &'a [crate::record::Message],
+    /// What the tables hold of its messages ([`RecordingRows::of`]).
+    pub rows: &'a RecordingRows,
     /// Its analysis.
     pub analysis: &'a RunAnalysis,
     /// Whether it was complete.

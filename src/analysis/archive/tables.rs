@@ -12,7 +12,6 @@ use super::table::Table;
 use crate::analysis::fit::{fit_family, fit_pnorm, scales};
 use crate::analysis::{ChangeKind, GroupKey, grid};
 use crate::msg;
-use crate::record::Message;
 
 /// Every table of the partition `key`, named, in the order they are written.
 pub(super) fn tables(
@@ -30,9 +29,9 @@ pub(super) fn tables(
     ])
 }
 
-fn run_ids<'a, T>(
-    members: &'a [&ArchiveInput<'_>],
-    f: impl Fn(&'a ArchiveInput<'_>) -> Vec<T>,
+fn run_ids<'a, 'b, T>(
+    members: &'a [&'a ArchiveInput<'b>],
+    f: impl Fn(&'a ArchiveInput<'b>) -> Vec<T>,
 ) -> (Vec<String>, Vec<T>) {
     let mut ids = Vec::new();
     let mut rows = Vec::new();
@@ -101,18 +100,7 @@ fn runs_table(members: &[&ArchiveInput<'_>]) -> Table {
 }
 
 fn steps_table(members: &[&ArchiveInput<'_>]) -> Table {
-    let (ids, steps) = run_ids(members, |m| {
-        m.messages
-            .iter()
-            .filter_map(|x| {
-                if let Message::Step(s) = x {
-                    Some(s.clone())
-                } else {
-                    None
-                }
-            })
-            .collect()
-    });
+    let (ids, steps) = run_ids(members, |m| m.rows.steps.iter().collect());
     let mut t = Table::default();
     t.str("run_id", ids);
     t.u64("step", steps.iter().map(|s| s.step).collect());
@@ -146,15 +134,7 @@ fn steps_table(members: &[&ArchiveInput<'_>]) -> Table {
 }
 
 fn states_table(members: &[&ArchiveInput<'_>], d: i32) -> Result<Table, ArchiveError> {
-    let (ids, states) = run_ids(members, |m| {
-        m.messages
-            .iter()
-            .filter_map(|x| match x {
-                Message::State(s) if s.phase == msg::Phase::Ladder as i32 => Some(s.clone()),
-                _ => None,
-            })
-            .collect()
-    });
+    let (ids, states) = run_ids(members, |m| m.rows.states.iter().collect());
     let mut t = Table::default();
     t.str("run_id", ids);
     t.u64(
@@ -198,15 +178,7 @@ fn states_table(members: &[&ArchiveInput<'_>], d: i32) -> Result<Table, ArchiveE
 }
 
 fn moduli_table(members: &[&ArchiveInput<'_>]) -> Table {
-    let (ids, rows) = run_ids(members, |m| {
-        m.messages
-            .iter()
-            .filter_map(|x| match x {
-                Message::Moduli(s) if s.phase == msg::Phase::Ladder as i32 => Some(s.clone()),
-                _ => None,
-            })
-            .collect()
-    });
+    let (ids, rows) = run_ids(members, |m| m.rows.moduli.iter().collect());
     let mut t = Table::default();
     t.str("run_id", ids);
     t.u64("state_index", rows.iter().map(|s| s.state_index).collect());

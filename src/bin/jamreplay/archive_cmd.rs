@@ -58,15 +58,20 @@ impl ArchiveArgs {
 /// Writes the archive of `runs`; returns what to print.
 pub fn archive(runs: &[Loaded], a: &ArchiveArgs) -> anyhow::Result<String> {
     let o = &a.output;
-    let inputs: Vec<ArchiveInput<'_>> = runs
+    let inputs = runs
         .iter()
-        .map(|r| ArchiveInput {
-            path: &r.path,
-            messages: &r.messages,
-            analysis: &r.analysis,
-            complete: r.complete,
+        .map(|r| {
+            Ok(ArchiveInput {
+                path: &r.path,
+                rows: r
+                    .rows
+                    .as_ref()
+                    .ok_or_else(|| anyhow::anyhow!("{}: rows not kept", r.path.display()))?,
+                analysis: &r.analysis,
+                complete: r.complete,
+            })
         })
-        .collect();
+        .collect::<anyhow::Result<Vec<_>>>()?;
     let files = write_archive(&o.out, &inputs, !o.common.exclude_point, &a.options())?;
     let mut text = format!(
         "{} recordings archived into {} files under {}\n",

@@ -25,7 +25,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
 use jamrec::analysis::fit::{FamilyFit, collapsed, fit_family, fit_pnorm, scales};
-use jamrec::analysis::{ChangeKind, Family, GroupKey, Trajectory, grid};
+use jamrec::analysis::{ChangeKind, Family, GroupKey, RunAnalysis, Trajectory, grid};
 use jamrec::msg;
 use plotters::chart::SeriesAnno;
 use plotters::coord::Shift;
@@ -1125,37 +1125,68 @@ fn fig_p_minus_and_f(ctx: &Ctx<'_>) -> Option<Spec> {
     )
 }
 
+/// The change of one run that figure 9 would show, kept when the run is
+/// read (its other changes' end states are dropped then).
+pub struct SnapshotChange {
+    /// Lower is better: a jump after any point change, then by how far N
+    /// is from 32.
+    pub rank: (u8, u64),
+    /// Its index among the run's changes.
+    pub index: usize,
+    /// The change as recorded, with its two end states.
+    pub change: msg::ContactChange,
+}
+
+/// The run's change for figure 9: the first of the best rank among its
+/// changes whose two ends are complete (2D runs only; `None` otherwise).
+pub fn snapshot_change(a: &RunAnalysis) -> Option<SnapshotChange> {
+    let t = &a.trajectory;
+    if t.header.dim != 2 {
+        return None;
+    }
+    let n_score = (f64::from(t.header.n.max(1)) / 32.0).ln().abs();
+    let mut best: Option<((u8, u64), usize)> = None;
+    for (k, (raw, cls)) in t.changes.iter().zip(&a.changes).enumerate() {
+        let (Some(lo), Some(up)) = (&raw.lower, &raw.upper) else {
+            continue;
+        };
+        if snapshot_of(lo, &t.header.diameters).is_none()
+            || snapshot_of(up, &t.header.diameters).is_none()
+        {
+            continue;
+        }
+        let rank = (
+            u8::from(cls.kind != ChangeKind::Point),
+            (n_score * 1000.0) as u64,
+        );
+        if best.is_none_or(|b| rank < b.0) {
+            best = Some((rank, k));
+        }
+    }
+    let (rank, index) = best?;
+    Some(SnapshotChange {
+        rank,
+        index,
+        change: t.changes[index].clone(),
+    })
+}
+
 /// 9. One point change (or a jump if there is none): the two bracket states.
 fn fig_snapshot_change(ctx: &Ctx<'_>) -> Option<Spec> {
     // Candidates: 2D runs with a change whose two ends are complete; prefer a
     // point change, N near 32, then the first.
-    let mut best: Option<(u8, u64, &Loaded, usize)> = None;
+    let mut best: Option<(&Loaded, &SnapshotChange)> = None;
     for r in ctx.runs {
-        let t = &r.analysis.trajectory;
-        if t.header.dim != 2 {
-            continue;
-        }
-        let n_score = (f64::from(t.header.n.max(1)) / 32.0).ln().abs();
-        for (k, (raw, cls)) in t.changes.iter().zip(&r.analysis.changes).enumerate() {
-            let (Some(lo), Some(up)) = (&raw.lower, &raw.upper) else {
-                continue;
-            };
-            if snapshot_of(lo, &t.header.diameters).is_none()
-                || snapshot_of(up, &t.header.diameters).is_none()
-            {
-                continue;
-            }
-            let kind_rank = u8::from(cls.kind != ChangeKind::Point);
-            let score = (kind_rank, (n_score * 1000.0) as u64);
-            if best.as_ref().is_none_or(|b| score < (b.0, b.1)) {
-                best = Some((score.0, score.1, r, k));
+        if let Some(c) = &r.snapshot {
+            if best.is_none_or(|b| c.rank < b.1.rank) {
+                best = Some((r, c));
             }
         }
     }
-    let (_, _, r, k) = best?;
+    let (r, snap) = best?;
     let t = &r.analysis.trajectory;
-    let raw = t.changes.get(k)?;
-    let cls = r.analysis.changes.get(k)?;
+    let raw = &snap.change;
+    let cls = r.analysis.changes.get(snap.index)?;
     let lo = snapshot_of(raw.lower.as_ref()?, &t.header.diameters)?;
     let up = snapshot_of(raw.upper.as_ref()?, &t.header.diameters)?;
     // Non-affine displacement upper - (L_u/L_l) lower, minimum image in the upper box.
@@ -2732,7 +2763,13 @@ mod tests {
             return;
         };
         let out = std::env::var("JAMREPLAY_FIGS_OUT").unwrap_or_else(|_| "/tmp/figs".into());
-        let inputs = crate::load::load(&[PathBuf::from(input)], true, false).expect("load");
+        let inputs = crate::load::load(
+            &[PathBuf::from(input)],
+            true,
+            false,
+            crate::load::Rows::None,
+        )
+        .expect("load");
         let figs = write_figures(&inputs.runs, Path::new(&out)).expect("figures");
         for f in &figs {
             println!("{}: {}\n  {}\n", f.name, f.png.display(), f.caption);

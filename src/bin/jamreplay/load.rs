@@ -7,17 +7,28 @@
 //! cannot be read at all: empty, foreign, another format version); either
 //! way it gets one `warning:` line on stderr and is kept in [`Inputs`] for
 //! the outputs to list. With `strict` the first such file is an error.
+//!
+//! Recordings are read one at a time: each one's messages are analysed and
+//! dropped before the next is read, and what is kept of a run is its
+//! analysis without the contact networks and the changes' end states (which
+//! only the analysis needs), the one change figure 9 could show, and, for
+//! `archive`, the rows of its tables ([`RecordingRows`]). The memory of a
+//! replay grows with the number of runs by those, not by their messages.
 
 use std::path::{Path, PathBuf};
 
+use jamrec::analysis::archive::RecordingRows;
 use jamrec::analysis::{RunAnalysis, analyze};
 use jamrec::record::read_recording;
+
+use crate::figures::{SnapshotChange, snapshot_change};
 
 /// One analysed recording.
 pub struct Loaded {
     /// The file.
     pub path: PathBuf,
-    /// Its analysis.
+    /// Its analysis, without the states' contact networks and the raw
+    /// changes (`trajectory.changes` is empty).
     pub analysis: RunAnalysis,
     /// Whether the recording was complete.
     pub complete: bool,
@@ -25,8 +36,19 @@ pub struct Loaded {
     pub damaged: bool,
     /// What was lost, for a partial or damaged recording.
     pub damage: Option<String>,
-    /// Its messages.
-    pub messages: Vec<jamrec::record::Message>,
+    /// The change figure 9 would show of this run.
+    pub snapshot: Option<SnapshotChange>,
+    /// What the archive's tables hold of its messages ([`Rows::Archive`]).
+    pub rows: Option<RecordingRows>,
+}
+
+/// What to keep of each recording's messages beyond its analysis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Rows {
+    /// Nothing (tables, report).
+    None,
+    /// The archive's rows.
+    Archive,
 }
 
 /// A file left out of the analysis.
@@ -85,7 +107,12 @@ fn is_recording(p: &Path) -> bool {
 /// line per partial, damaged or skipped file on stderr. Fails (printing
 /// nothing) when nothing is found, a path does not exist, no recording can
 /// be analysed, or with `strict` a recording is damaged or unreadable.
-pub fn load(inputs: &[PathBuf], include_point: bool, strict: bool) -> anyhow::Result<Inputs> {
+pub fn load(
+    inputs: &[PathBuf],
+    include_point: bool,
+    strict: bool,
+    rows: Rows,
+) -> anyhow::Result<Inputs> {
     let mut files = Vec::new();
     for i in inputs {
         collect(i, &mut files)?;
@@ -106,7 +133,7 @@ pub fn load(inputs: &[PathBuf], include_point: bool, strict: bool) -> anyhow::Re
     };
     let mut lines = Vec::new();
     for path in files {
-        match load_one(&path, include_point) {
+        match load_one(&path, include_point, rows) {
             Ok((run, minor)) => {
                 let shown = path.display();
                 if let Some(minor) = minor {
@@ -153,21 +180,27 @@ pub fn load(inputs: &[PathBuf], include_point: bool, strict: bool) -> anyhow::Re
 
 /// One recording, read and analysed, with its format minor version when it
 /// is newer than this reader's.
-fn load_one(path: &Path, include_point: bool) -> anyhow::Result<(Loaded, Option<u32>)> {
+fn load_one(path: &Path, include_point: bool, rows: Rows) -> anyhow::Result<(Loaded, Option<u32>)> {
     let rec = read_recording(path)?;
-    let analysis = analyze(&rec.messages, include_point).map_err(|e| match &rec.damage {
+    let mut analysis = analyze(&rec.messages, include_point).map_err(|e| match &rec.damage {
         Some(d) if rec.is_damaged() => {
             anyhow::anyhow!("{} is damaged ({d}), and what is left: {e}", path.display())
         }
         _ => anyhow::anyhow!("{}: {e}", path.display()),
     })?;
+    let snapshot = snapshot_change(&analysis);
+    analysis.trajectory.changes = Vec::new();
+    for s in &mut analysis.trajectory.states {
+        s.network = Vec::new();
+    }
     let run = Loaded {
         path: path.to_owned(),
         analysis,
         complete: rec.is_complete(),
         damaged: rec.is_damaged(),
+        snapshot,
+        rows: (rows == Rows::Archive).then(|| RecordingRows::of(&rec.messages)),
         damage: rec.damage,
-        messages: rec.messages,
     };
     Ok((run, rec.newer_minor))
 }

@@ -105,7 +105,12 @@ fn main() -> ExitCode {
         Command::Ensemble(c) => (c, report::Which::Ensemble),
     };
     let common = &table.common;
-    let runs = match load::load(&common.runs, !common.exclude_point, common.strict) {
+    let runs = match load::load(
+        &common.runs,
+        !common.exclude_point,
+        common.strict,
+        load::Rows::None,
+    ) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: {e:#}");
@@ -153,7 +158,17 @@ fn write_dir(command: &Command, o: &Output) -> ExitCode {
         );
         return ExitCode::from(exit::BAD_INPUT);
     }
-    let runs = match load::load(&o.common.runs, !o.common.exclude_point, o.common.strict) {
+    let rows = if matches!(command, Command::Archive(_)) {
+        load::Rows::Archive
+    } else {
+        load::Rows::None
+    };
+    let runs = match load::load(
+        &o.common.runs,
+        !o.common.exclude_point,
+        o.common.strict,
+        rows,
+    ) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: {e:#}");
