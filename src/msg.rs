@@ -3,7 +3,7 @@
 /// Major version of the recording format; readers refuse other majors.
 pub const FORMAT_MAJOR: u32 = 1;
 /// Minor version: fields added under new tags; older minors stay readable.
-pub const FORMAT_MINOR: u32 = 1;
+pub const FORMAT_MINOR: u32 = 2;
 
 /// The generated `jamrec.v1` package.
 #[allow(missing_docs, clippy::all)]

@@ -484,22 +484,19 @@ fn a_failed_run_counts_the_states_and_changes_it_recorded() {
 }
 
 #[test]
-fn a_header_with_another_neighbour_skin_is_refused() {
-    // The skin is written into the header and was never read back: a
-    // recording made with another one resumed silently with this build's.
-    let params = small_params(5);
+fn a_run_with_another_neighbour_skin_records_it_and_resumes_with_it() {
+    // The skin was written into the header and never read back (a recording
+    // made with another one resumed silently with the default): it is a run
+    // parameter now, recorded (format 1.2) and restored on resume.
+    let mut params = small_params(5);
+    params.neighbors.skin = 0.5;
     let mut live = MemorySink::new();
     run_trajectory::<2>(&params, &mut live).expect("run");
     let Some(Message::Header(h)) = live.messages().first().cloned() else {
         panic!("no header first");
     };
-    assert_eq!(h.fire.as_ref().expect("fire").neighbor_skin_permille, 300);
-    assert!(params_from_header(&h).is_ok());
-    let mut other = h.clone();
-    other.fire.as_mut().expect("fire").neighbor_skin_permille = 500;
-    let err = params_from_header(&other)
-        .err()
-        .expect("refused")
-        .to_string();
-    assert!(err.contains("neighbour skin is 500 permille"), "{err}");
+    assert_eq!(h.neighbor_skin, 0.5);
+    assert_eq!(h.fire.as_ref().expect("fire").neighbor_skin_permille, 500);
+    assert_eq!(params_from_header(&h).expect("params").neighbors.skin, 0.5);
+    resume_from_every_state(&params);
 }

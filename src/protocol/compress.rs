@@ -234,11 +234,7 @@ pub fn reach_target<const D: usize>(
 /// state, from its bulk modulus (`dP/d ln phi = B` along the family); `None`
 /// when B is not positive (near a fold) or not finite.
 fn bulk_step<const D: usize>(ctx: &mut Context<'_, D>, t: &Trial<D>, aim_p: f64) -> Option<f64> {
-    let m = crate::elastic::analytic_moduli(
-        &t.obs,
-        t.packing.sim_box.volume(),
-        &crate::elastic::ModuliParams::default(),
-    );
+    let m = crate::elastic::analytic_moduli(&t.obs, t.packing.sim_box.volume(), &ctx.params.moduli);
     ctx.counters.factorizations += 1;
     let b = m.bulk;
     if !(b.is_finite() && b > 0.0) || m.solver != crate::elastic::SolverKind::Cholesky {

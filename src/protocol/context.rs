@@ -97,7 +97,7 @@ impl<'a, const D: usize> Context<'a, D> {
     }
 
     fn check_box(&self, packing: &Packing<D>) -> Result<(), ProtocolError> {
-        let range = packing.max_diameter() + crate::space::NeighborParams::default().skin;
+        let range = packing.max_diameter() + self.params.neighbors.skin;
         if packing.sim_box.box_len < 2.0 * range {
             return Err(ProtocolError::BoxTooSmall {
                 box_len: packing.sim_box.box_len,
@@ -263,7 +263,7 @@ impl<const D: usize> Context<'_, D> {
         let m = crate::elastic::analytic_moduli(
             &t.obs,
             t.packing.sim_box.volume(),
-            &crate::elastic::ModuliParams::default(),
+            &self.params.moduli,
         );
         // A state without a backbone (a change end after a collapse) has G
         // = 0 with no solver: not a fallback. The resumed count (resume.rs)

@@ -13,7 +13,7 @@ use super::refine::{Refinement, refine_in_phi};
 use super::{ProtocolError, ProtocolMode, RunParams, Trial};
 use crate::energy::{ForceField, PowerLaw};
 use crate::record::NullSink;
-use crate::space::{NeighborParams, Packing};
+use crate::space::Packing;
 
 /// A located change: the two states a few ulps of phi apart around it.
 #[derive(Clone, Debug)]
@@ -63,7 +63,7 @@ pub fn locate_change<const D: usize>(
     }
     let potential =
         PowerLaw::new(params.alpha).ok_or_else(|| ProtocolError::InvalidParams("alpha".into()))?;
-    let field = ForceField::new(potential, packing.max_diameter(), NeighborParams::default());
+    let field = ForceField::new(potential, packing.max_diameter(), params.neighbors);
     let mut sink = NullSink;
     let mut ctx = Context {
         params,

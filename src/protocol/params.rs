@@ -1,8 +1,9 @@
 //! Parameters of a trajectory, with documented defaults.
 
 use super::ProtocolError;
-use crate::elastic::NewtonParams;
+use crate::elastic::{ModuliParams, NewtonParams};
 use crate::minimize::FireParams;
+use crate::space::NeighborParams;
 
 /// How every trial state is minimized.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -143,6 +144,11 @@ pub struct RunParams {
     pub fire: FireParams,
     /// Newton's method (used by [`ProtocolMode::Newton`]).
     pub newton: NewtonParams,
+    /// The neighbour list of every force field of the run.
+    pub neighbors: NeighborParams,
+    /// The solver of the analytic moduli (and of the bulk modulus the
+    /// Newton protocol steps by).
+    pub moduli: ModuliParams,
     /// Write zeros into wall-clock fields (byte-identical recordings).
     pub no_timings: bool,
     /// The command line, for the header.
@@ -163,6 +169,8 @@ impl RunParams {
             protocol: ProtocolParams::for_alpha(alpha),
             fire: FireParams::default(),
             newton: NewtonParams::default(),
+            neighbors: NeighborParams::default(),
+            moduli: ModuliParams::default(),
             no_timings: false,
             command_line: String::new(),
         }
@@ -212,8 +220,7 @@ impl RunParams {
         let diam = self.diameters();
         let vol: f64 = diam.iter().map(|s| unit * s.powi(self.dim as i32)).sum();
         let side = (vol / phi_max).powf(1.0 / self.dim as f64);
-        let range =
-            diam.iter().copied().fold(0.0, f64::max) + crate::space::NeighborParams::default().skin;
+        let range = diam.iter().copied().fold(0.0, f64::max) + self.neighbors.skin;
         if diam.len() == self.n && side < 2.0 * range {
             return bad(format!(
                 "n = {} is too small in {}D: the box side ({side:.2}) must stay above twice the interaction range ({range:.2})",
@@ -251,6 +258,9 @@ impl RunParams {
                 "newton.converged_floor_units",
                 self.newton.converged_floor_units,
             ),
+            ("neighbors.skin", self.neighbors.skin),
+            ("moduli.eigen_cutoff", self.moduli.eigen_cutoff),
+            ("moduli.lu_residual_max", self.moduli.lu_residual_max),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return bad(format!("{name} must be a positive finite number, got {v}"));

@@ -14,12 +14,11 @@
 use super::bracket::Anchored;
 use super::context::Counters;
 use super::run::StateRow;
-use super::{ProtocolError, ProtocolMode, ProtocolParams, RunParams, Trial};
+use super::{ProtocolError, RunParams, Trial};
 use crate::energy::{ForceField, PowerLaw};
-use crate::minimize::{FireParams, FireReport, MinimizerStatus};
+use crate::minimize::{FireReport, MinimizerStatus};
 use crate::msg;
 use crate::record::Message;
-use crate::space::NeighborParams;
 
 /// The state of a trajectory after processing accepted state `k`.
 #[derive(Clone, Debug)]
@@ -42,92 +41,6 @@ pub struct ResumePoint<const D: usize> {
 
 fn bad(m: impl Into<String>) -> ProtocolError {
     ProtocolError::Resume(m.into())
-}
-
-/// The run parameters a header records.
-pub fn params_from_header(h: &msg::RunHeader) -> Result<RunParams, ProtocolError> {
-    let f = h
-        .fire
-        .as_ref()
-        .ok_or_else(|| bad("header has no FIRE settings"))?;
-    let mut p = RunParams::new(h.dim as usize, h.n as usize, h.alpha, h.seed);
-    p.size_ratio = h.size_ratio;
-    p.diameters = Some(h.diameters.clone());
-    p.protocol = ProtocolParams {
-        pressure_min: h.pressure_min,
-        pressure_max: h.pressure_max,
-        per_decade: h.per_decade,
-        zeta: h.zeta,
-        phi_initial: h.phi_initial,
-        dphi_initial: h.dphi_initial,
-        bracket_rel_width: h.bracket_rel_width,
-        bracket_changes: h.bracket_changes,
-        max_changes_per_interval: h.max_changes_per_interval,
-        max_steps_per_target: h.max_steps_per_target,
-        seed_pressure: if h.alpha > 2.0 {
-            h.seed_pressure
-        } else {
-            ProtocolParams::for_alpha(h.alpha).seed_pressure
-        },
-        numeric_dgamma: h.numeric_dgamma,
-        numeric_g: h.numeric_g,
-        secant_steps: h.secant_steps,
-        // Format 1.0 files have no protocol field: they were all reference runs.
-        mode: match msg::Protocol::try_from(h.protocol) {
-            Ok(msg::Protocol::Newton) => ProtocolMode::Newton,
-            Ok(msg::Protocol::Reference | msg::Protocol::Unspecified) => ProtocolMode::Reference,
-            Err(_) => {
-                return Err(bad(format!(
-                    "unknown protocol {} in the header",
-                    h.protocol
-                )));
-            }
-        },
-        newton_handoff: if h.newton_handoff > 0.0 {
-            h.newton_handoff
-        } else {
-            ProtocolParams::for_alpha(h.alpha).newton_handoff
-        },
-    };
-    if h.newton_max_steps > 0 {
-        p.newton.max_steps = h.newton_max_steps;
-        p.newton.accept_floor_units = h.newton_accept_floor_units;
-    }
-    // The neighbour list's skin is not a run parameter (every run uses the
-    // default): a recording made with another one is not resumed with this.
-    let skin = (NeighborParams::default().skin * 1000.0).round() as u32;
-    if f.neighbor_skin_permille != 0 && f.neighbor_skin_permille != skin {
-        return Err(bad(format!(
-            "the header's neighbour skin is {} permille of the largest diameter; this build \
-             uses {skin}",
-            f.neighbor_skin_permille
-        )));
-    }
-    p.fire = FireParams {
-        dt_start: f.dt_start,
-        dt_max: f.dt_max,
-        dt_min: f.dt_min,
-        n_min: f.n_min,
-        f_inc: f.f_inc,
-        f_dec: f.f_dec,
-        alpha_start: f.alpha_start,
-        f_alpha: f.f_alpha,
-        force_tol_sq: f.force_tol_sq,
-        unjammed_energy_per_particle: f.unjammed_energy_per_particle,
-        max_iterations: f.max_iterations,
-        stall_window: f.stall_window,
-        floor_factor: f.floor_factor,
-    };
-    p.command_line = h.command_line.clone();
-    // A recording made with --no-timings continues without timings.
-    p.no_timings = h.wall_start_unix_ms == 0;
-    p.validate()?;
-    if p.protocol.targets() != h.pressure_targets {
-        return Err(bad(
-            "the header's target ladder does not match its parameters",
-        ));
-    }
-    Ok(p)
 }
 
 /// The minimizer status recorded with state `k`; an unspecified or unknown
@@ -290,8 +203,7 @@ pub fn resume_point<const D: usize>(
     }
     let packing = super::messages::packing_from_state::<D>(s);
     let potential = PowerLaw::new(params.alpha).ok_or_else(|| bad("alpha"))?;
-    let mut field =
-        ForceField::<D>::new(potential, packing.max_diameter(), NeighborParams::default());
+    let mut field = ForceField::<D>::new(potential, packing.max_diameter(), params.neighbors);
     let report = FireReport {
         status: status(s.minimizer_status, k)?,
         iterations: 0,

@@ -19,11 +19,11 @@ use super::compress::{Aim, Reached, Search, predicted_dphi, reach_target, secant
 use super::context::{Context, Counters};
 use super::messages::{StateLabel, StepLabel, displacement_field, step_message};
 use super::resume::ResumePoint;
-use super::{ProtocolError, ProtocolMode, RunParams, Trial};
+use super::{ProtocolError, RunParams, Trial};
 use crate::energy::{ForceField, PowerLaw};
 use crate::msg;
 use crate::record::Sink;
-use crate::space::{NeighborParams, Packing};
+use crate::space::Packing;
 
 /// One accepted ladder state, for the human summary.
 #[derive(Clone, Debug, PartialEq)]
@@ -119,76 +119,20 @@ fn run_inner<const D: usize>(
     } else {
         0
     };
-    let fire = &params.fire;
     if let Some(point) = resume.as_mut() {
         for m in std::mem::take(&mut point.prefix) {
             sink.emit(&m)?;
         }
         sink.flush()?;
     } else {
-        sink.emit(
-            &msg::RunHeader {
-                format: Some(msg::format_version()),
-                crate_version: env!("CARGO_PKG_VERSION").into(),
-                run_id: params.run_id(),
-                dim: D as u32,
-                n: params.n as u32,
-                alpha: params.alpha,
-                seed: params.seed,
-                pressure_min: p.pressure_min,
-                pressure_max: p.pressure_max,
-                per_decade: p.per_decade,
-                zeta: p.zeta,
-                numeric_g: p.numeric_g,
-                size_ratio: params.size_ratio,
-                phi_initial: p.phi_initial,
-                dphi_initial: p.dphi_initial,
-                fire: Some(msg::FireSettings {
-                    dt_start: fire.dt_start,
-                    dt_max: fire.dt_max,
-                    n_min: fire.n_min,
-                    f_inc: fire.f_inc,
-                    f_dec: fire.f_dec,
-                    alpha_start: fire.alpha_start,
-                    f_alpha: fire.f_alpha,
-                    force_tol_sq: fire.force_tol_sq,
-                    unjammed_energy_per_particle: fire.unjammed_energy_per_particle,
-                    max_iterations: fire.max_iterations,
-                    neighbor_skin_permille: (NeighborParams::default().skin * 1000.0).round()
-                        as u32,
-                    stall_window: fire.stall_window,
-                    floor_factor: fire.floor_factor,
-                    dt_min: fire.dt_min,
-                }),
-                bracket_rel_width: p.bracket_rel_width,
-                numeric_dgamma: p.numeric_dgamma,
-                pressure_targets: targets.clone(),
-                diameters: diameters.clone(),
-                command_line: params.command_line.clone(),
-                wall_start_unix_ms: wall_ms,
-                seed_alpha: if seeded { 2.0 } else { params.alpha },
-                seed_pressure: if seeded { p.seed_pressure } else { 0.0 },
-                bracket_changes: p.bracket_changes,
-                max_changes_per_interval: p.max_changes_per_interval,
-                max_steps_per_target: p.max_steps_per_target,
-                secant_steps: p.secant_steps,
-                protocol: match p.mode {
-                    ProtocolMode::Reference => msg::Protocol::Reference,
-                    ProtocolMode::Newton => msg::Protocol::Newton,
-                } as i32,
-                newton_handoff: p.newton_handoff,
-                newton_max_steps: params.newton.max_steps,
-                newton_accept_floor_units: params.newton.accept_floor_units,
-            }
-            .into(),
-        )?;
+        sink.emit(&params.header(wall_ms).into())?;
     }
     let start_alpha = if seeded { 2.0 } else { params.alpha };
     let potential =
         PowerLaw::new(start_alpha).ok_or_else(|| ProtocolError::InvalidParams("alpha".into()))?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(params.seed);
     let packing = Packing::<D>::random(diameters, p.phi_initial, &mut rng);
-    let field = ForceField::new(potential, packing.max_diameter(), NeighborParams::default());
+    let field = ForceField::new(potential, packing.max_diameter(), params.neighbors);
     let counters = resume
         .as_ref()
         .map(|r| r.counters.clone())

@@ -126,6 +126,14 @@ pub(crate) fn all() -> Vec<Message> {
         max_changes_per_interval: 64,
         max_steps_per_target: 20_000,
         secant_steps: true,
+        neighbor_skin: 0.25,
+        moduli: Some(crate::msg::ModuliSettings {
+            dense_fallback_max: 1234,
+            eigen_cutoff: 1e-11,
+            lu_residual_max: 1e-9,
+        }),
+        newton_backtracks: 5,
+        newton_converged_floor_units: 2.0,
         ..Default::default()
     };
     let step = CompressionStep {

@@ -7,12 +7,12 @@
 //! damaged (its report is printed; see `inspect_cmd`). Errors are one line
 //! on stderr.
 
-mod config;
 mod inspect_cmd;
 mod moduli_cmd;
 mod paths;
 mod progress;
 mod run_cmd;
+mod settings;
 mod study_cmd;
 mod table;
 mod view_cmd;

@@ -4,7 +4,8 @@ use std::path::PathBuf;
 
 use clap::Args;
 use jamrec::protocol::{
-    ProtocolError, RunParams, params_from_header, resume_point, resume_trajectory, run_trajectory,
+    ProtocolError, ProtocolMode, RunParams, params_from_header, resume_point, resume_trajectory,
+    run_trajectory,
 };
 use jamrec::record::{
     FanOut, JsonlSink, McapOptions, McapSink, Message, RerunSink, RerunTargets, Sink,
@@ -12,94 +13,19 @@ use jamrec::record::{
 };
 
 use crate::paths::{resolved, same_path};
-use crate::{Failure, config, progress::ProgressSink, table};
+use crate::settings::{ProtocolChoice, RunSettings};
+use crate::{Failure, progress::ProgressSink, table};
 
-/// Flags of `jamrec run`. Every flag is also a key of `--config FILE.toml`
-/// (same name); flags override the file.
+/// Flags of `jamrec run`: its settings ([`RunSettings`], also the keys of
+/// `--config FILE.toml`; flags override the file) and the flags of the
+/// command line only.
 #[derive(Debug, Args)]
 pub struct RunArgs {
-    /// Dimension: 2 (disks) or 3 (spheres) [default: 2]
-    #[arg(long)]
-    dim: Option<usize>,
-    /// Number of particles, even, at least 16 (half small, half large) [default: 32]
-    #[arg(long)]
-    n: Option<usize>,
-    /// Exponent of the pair potential U = (1/alpha)(1 - r/sigma)^alpha, >= 2 [default: 2]
-    #[arg(long)]
-    alpha: Option<f64>,
-    /// RNG seed of the initial placement [default: 1]
-    #[arg(long)]
-    seed: Option<u64>,
-    /// Lowest target pressure [default: 1e-7 for alpha = 2, 1e-10 for alpha > 2]
-    #[arg(long)]
-    p_min: Option<f64>,
-    /// Highest target pressure [default: 1e-2]
-    #[arg(long)]
-    p_max: Option<f64>,
-    /// Log-spaced targets per decade [default: 10]
-    #[arg(long)]
-    per_decade: Option<u32>,
-    /// Acceptance window P_t < P < (1 + zeta) P_t [default: 1e-7]
-    #[arg(long)]
-    zeta: Option<f64>,
-    /// Also compute the numerical G (strain steps with re-minimization) at every state
-    #[arg(long)]
-    numeric_g: bool,
-    /// Strain step of the numerical G [default: 1e-6]
-    #[arg(long)]
-    numeric_dgamma: Option<f64>,
-    /// Write the messages as JSON Lines to FILE (in addition to the run's recording in --out)
-    #[arg(long, value_name = "FILE")]
-    jsonl: Option<PathBuf>,
-    /// Directory of the run's recording, <run-id>.mcap [default: runs]
-    #[arg(long, value_name = "DIR")]
-    out: Option<PathBuf>,
+    #[command(flatten)]
+    settings: RunSettings,
     /// Read settings from a TOML file (keys = flag names)
     #[arg(long, value_name = "FILE.toml")]
     config: Option<PathBuf>,
-    /// Overwrite existing outputs
-    #[arg(long)]
-    force: bool,
-    /// Write zeros in wall-clock fields, so equal runs give byte-identical files
-    #[arg(long)]
-    no_timings: bool,
-    /// For alpha > 2: pressure of the alpha = 2 seed packing [default: 1e-7]
-    #[arg(long)]
-    seed_pressure: Option<f64>,
-    /// Relative width in P at which the bracket of a contact change stops [default: 1e-4]
-    #[arg(long)]
-    bracket_width: Option<f64>,
-    /// Do not bracket contact changes
-    #[arg(long)]
-    no_brackets: bool,
-    /// The reference protocol with regula falsi steps after the first
-    /// overshoot instead of halving dphi (same acceptance rule; implies
-    /// `--protocol reference`; see the README)
-    #[arg(long)]
-    secant: bool,
-    /// How trial states are minimized: `reference` (FIRE to its floor,
-    /// PHYSICS.md 5) or `newton` (Newton's method at fixed network: force
-    /// balance at the rounding floor, changes located to a few ulps of phi;
-    /// see the README) [default: newton]
-    #[arg(long, value_name = "MODE", value_parser = ["newton", "reference"])]
-    protocol: Option<String>,
-    /// Newton mode: FIRE hands off to Newton once its largest force is below
-    /// this fraction of the mean contact force; 0: FIRE runs to its own stop
-    /// and decides the basin, as in the reference protocol [default: 0]
-    #[arg(long)]
-    newton_handoff: Option<f64>,
-    /// First compression step in packing fraction from the dilute start [default: 0.01]
-    #[arg(long)]
-    dphi_initial: Option<f64>,
-    /// Iteration cap of one FIRE minimization [default: 2000000]
-    #[arg(long)]
-    max_fire_iterations: Option<u64>,
-    /// Large-to-small diameter ratio [default: 1.4]
-    #[arg(long)]
-    size_ratio: Option<f64>,
-    /// No progress bar and no table
-    #[arg(long, short)]
-    quiet: bool,
     /// Also stream the run into a Rerun recording file
     #[arg(long, value_name = "FILE.rrd")]
     rerun_save: Option<PathBuf>,
@@ -119,43 +45,6 @@ pub struct RunArgs {
     from_state: Option<usize>,
 }
 
-impl RunArgs {
-    /// Flags that set physics; they cannot be combined with --resume-from.
-    fn physics_flags(&self) -> Vec<&'static str> {
-        let mut v = Vec::new();
-        let checks: [(&'static str, bool); 19] = [
-            ("--dim", self.dim.is_some()),
-            ("--n", self.n.is_some()),
-            ("--alpha", self.alpha.is_some()),
-            ("--seed", self.seed.is_some()),
-            ("--p-min", self.p_min.is_some()),
-            ("--p-max", self.p_max.is_some()),
-            ("--per-decade", self.per_decade.is_some()),
-            ("--zeta", self.zeta.is_some()),
-            ("--numeric-g", self.numeric_g),
-            ("--numeric-dgamma", self.numeric_dgamma.is_some()),
-            ("--seed-pressure", self.seed_pressure.is_some()),
-            ("--bracket-width", self.bracket_width.is_some()),
-            ("--no-brackets", self.no_brackets),
-            ("--secant", self.secant),
-            ("--protocol", self.protocol.is_some()),
-            ("--newton-handoff", self.newton_handoff.is_some()),
-            ("--dphi-initial", self.dphi_initial.is_some()),
-            ("--max-fire-iterations", self.max_fire_iterations.is_some()),
-            ("--size-ratio", self.size_ratio.is_some()),
-        ];
-        for (name, set) in checks {
-            if set {
-                v.push(name);
-            }
-        }
-        if self.config.is_some() {
-            v.push("--config");
-        }
-        v
-    }
-}
-
 /// Validated settings of a run.
 struct Plan {
     params: RunParams,
@@ -171,7 +60,10 @@ struct Plan {
 fn plan(args: RunArgs) -> Result<Plan, Failure> {
     let mut resume = None;
     if let Some(from) = &args.resume_from {
-        let flags = args.physics_flags();
+        let mut flags = args.settings.physics_flags();
+        if args.config.is_some() {
+            flags.push("--config");
+        }
         if !flags.is_empty() {
             return Err(Failure::input(anyhow::anyhow!(
                 "--resume-from uses the recording's own parameters; remove {}",
@@ -184,15 +76,18 @@ fn plan(args: RunArgs) -> Result<Plan, Failure> {
         }
         resume = Some((rec.messages, args.from_state));
     }
-    let cfg = match &args.config {
-        Some(p) => config::load(p).map_err(Failure::input)?,
-        None => config::RunConfig::default(),
+    let s = match &args.config {
+        Some(p) => args
+            .settings
+            .over(RunSettings::load(p).map_err(Failure::input)?),
+        None => args.settings,
     };
-    let dim = args.dim.or(cfg.dim).unwrap_or(2);
-    let n = args.n.or(cfg.n).unwrap_or(32);
-    let alpha = args.alpha.or(cfg.alpha).unwrap_or(2.0);
-    let seed = args.seed.or(cfg.seed).unwrap_or(1);
-    let mut params = RunParams::new(dim, n, alpha, seed);
+    let mut params = RunParams::new(
+        s.dim.unwrap_or(2),
+        s.n.unwrap_or(32),
+        s.alpha.unwrap_or(2.0),
+        s.seed.unwrap_or(1),
+    );
     if let Some((messages, _)) = &resume {
         let header = messages.iter().find_map(|m| {
             if let Message::Header(h) = m {
@@ -207,61 +102,56 @@ fn plan(args: RunArgs) -> Result<Plan, Failure> {
     }
     if resume.is_none() {
         let p = &mut params.protocol;
-        if let Some(v) = args.p_min.or(cfg.p_min) {
+        if let Some(v) = s.p_min {
             p.pressure_min = v;
         }
-        if let Some(v) = args.p_max.or(cfg.p_max) {
+        if let Some(v) = s.p_max {
             p.pressure_max = v;
         }
-        if let Some(v) = args.per_decade.or(cfg.per_decade) {
+        if let Some(v) = s.per_decade {
             p.per_decade = v;
         }
-        if let Some(v) = args.zeta.or(cfg.zeta) {
+        if let Some(v) = s.zeta {
             p.zeta = v;
         }
-        if let Some(v) = args.seed_pressure.or(cfg.seed_pressure) {
+        if let Some(v) = s.seed_pressure {
             p.seed_pressure = v;
         }
-        if let Some(v) = args.bracket_width.or(cfg.bracket_width) {
+        if let Some(v) = s.bracket_width {
             p.bracket_rel_width = v;
         }
-        if let Some(v) = args.dphi_initial.or(cfg.dphi_initial) {
+        if let Some(v) = s.dphi_initial {
             p.dphi_initial = v;
         }
-        if let Some(v) = args.numeric_dgamma.or(cfg.numeric_dgamma) {
+        if let Some(v) = s.numeric_dgamma {
             p.numeric_dgamma = v;
         }
-        p.numeric_g = args.numeric_g || cfg.numeric_g.unwrap_or(false);
-        p.bracket_changes = !(args.no_brackets || cfg.no_brackets.unwrap_or(false));
-        p.secant_steps = args.secant || cfg.secant.unwrap_or(false);
+        p.numeric_g = s.numeric_g;
+        p.bracket_changes = !s.no_brackets;
+        p.secant_steps = s.secant;
         // `--secant` is a variant of the reference protocol (FIRE trials,
         // regula falsi steps); alone it keeps meaning what it always did.
-        match args.protocol.as_deref().or(cfg.protocol.as_deref()) {
-            Some("newton") if p.secant_steps => {
+        p.mode = match s.protocol {
+            Some(ProtocolChoice::Newton) if p.secant_steps => {
                 return Err(Failure::input(anyhow::anyhow!(
                     "--secant is a variant of --protocol reference (the Newton protocol steps by B)"
                 )));
             }
-            None if p.secant_steps => p.mode = jamrec::protocol::ProtocolMode::Reference,
-            None | Some("newton") => p.mode = jamrec::protocol::ProtocolMode::Newton,
-            Some("reference") => p.mode = jamrec::protocol::ProtocolMode::Reference,
-            Some(other) => {
-                return Err(Failure::input(anyhow::anyhow!(
-                    "protocol must be newton or reference, got {other:?}"
-                )));
-            }
-        }
-        if let Some(v) = args.newton_handoff.or(cfg.newton_handoff) {
+            None if p.secant_steps => ProtocolMode::Reference,
+            None | Some(ProtocolChoice::Newton) => ProtocolMode::Newton,
+            Some(ProtocolChoice::Reference) => ProtocolMode::Reference,
+        };
+        if let Some(v) = s.newton_handoff {
             p.newton_handoff = v;
         }
-        if let Some(v) = args.max_fire_iterations.or(cfg.max_fire_iterations) {
+        if let Some(v) = s.max_fire_iterations {
             params.fire.max_iterations = v;
         }
-        if let Some(v) = args.size_ratio.or(cfg.size_ratio) {
+        if let Some(v) = s.size_ratio {
             params.size_ratio = v;
         }
     }
-    params.no_timings = args.no_timings || cfg.no_timings.unwrap_or(false);
+    params.no_timings = s.no_timings;
     if resume.is_none() {
         params.command_line = std::env::args().collect::<Vec<_>>().join(" ");
     }
@@ -274,13 +164,10 @@ fn plan(args: RunArgs) -> Result<Plan, Failure> {
         };
         check.map_err(Failure::input)?;
     }
-    let out_dir = args
-        .out
-        .or(cfg.out)
-        .unwrap_or_else(|| PathBuf::from("runs"));
+    let out_dir = s.out.unwrap_or_else(|| PathBuf::from("runs"));
     let out_file = out_dir.join(format!("{}.mcap", params.run_id()));
-    let jsonl = args.jsonl.or(cfg.jsonl);
-    let force = args.force || cfg.force.unwrap_or(false);
+    let jsonl = s.jsonl;
+    let force = s.force;
     if let Some(j) = &jsonl {
         let own_partial = JsonlSink::partial_path(&out_file).map_err(Failure::input)?;
         if same_path(j, &out_file) || same_path(j, &own_partial) {
@@ -369,7 +256,7 @@ fn plan(args: RunArgs) -> Result<Plan, Failure> {
         out_file,
         jsonl,
         force: force || force_partial,
-        quiet: args.quiet || cfg.quiet.unwrap_or(false),
+        quiet: s.quiet,
         rerun,
         resume,
     })

@@ -1,0 +1,307 @@
+//! The run header: every run parameter, written once at the start of a
+//! recording ([`RunParams::header`]) and read back to resume or fork it
+//! ([`params_from_header`]). The two are inverses over every field of
+//! [`RunParams`] (the tests below cover each); what older formats lack reads
+//! as the default it had then.
+
+use super::{ProtocolError, ProtocolMode, ProtocolParams, RunParams};
+use crate::elastic::ModuliParams;
+use crate::minimize::FireParams;
+use crate::msg;
+use crate::space::NeighborParams;
+
+fn bad(m: impl Into<String>) -> ProtocolError {
+    ProtocolError::Resume(m.into())
+}
+
+impl RunParams {
+    /// The header of a run with these parameters, started at
+    /// `wall_start_unix_ms` (0 with `no_timings`).
+    #[must_use]
+    pub fn header(&self, wall_start_unix_ms: u64) -> msg::RunHeader {
+        let p = &self.protocol;
+        let fire = &self.fire;
+        let seeded = self.alpha > 2.0;
+        msg::RunHeader {
+            format: Some(msg::format_version()),
+            crate_version: env!("CARGO_PKG_VERSION").into(),
+            run_id: self.run_id(),
+            dim: self.dim as u32,
+            n: self.n as u32,
+            alpha: self.alpha,
+            seed: self.seed,
+            pressure_min: p.pressure_min,
+            pressure_max: p.pressure_max,
+            per_decade: p.per_decade,
+            zeta: p.zeta,
+            numeric_g: p.numeric_g,
+            size_ratio: self.size_ratio,
+            phi_initial: p.phi_initial,
+            dphi_initial: p.dphi_initial,
+            fire: Some(msg::FireSettings {
+                dt_start: fire.dt_start,
+                dt_max: fire.dt_max,
+                n_min: fire.n_min,
+                f_inc: fire.f_inc,
+                f_dec: fire.f_dec,
+                alpha_start: fire.alpha_start,
+                f_alpha: fire.f_alpha,
+                force_tol_sq: fire.force_tol_sq,
+                unjammed_energy_per_particle: fire.unjammed_energy_per_particle,
+                max_iterations: fire.max_iterations,
+                neighbor_skin_permille: (self.neighbors.skin * 1000.0).round() as u32,
+                stall_window: fire.stall_window,
+                floor_factor: fire.floor_factor,
+                dt_min: fire.dt_min,
+            }),
+            bracket_rel_width: p.bracket_rel_width,
+            numeric_dgamma: p.numeric_dgamma,
+            pressure_targets: p.targets(),
+            diameters: self.diameters(),
+            command_line: self.command_line.clone(),
+            wall_start_unix_ms,
+            seed_alpha: if seeded { 2.0 } else { self.alpha },
+            seed_pressure: if seeded { p.seed_pressure } else { 0.0 },
+            bracket_changes: p.bracket_changes,
+            max_changes_per_interval: p.max_changes_per_interval,
+            max_steps_per_target: p.max_steps_per_target,
+            secant_steps: p.secant_steps,
+            protocol: match p.mode {
+                ProtocolMode::Reference => msg::Protocol::Reference,
+                ProtocolMode::Newton => msg::Protocol::Newton,
+            } as i32,
+            newton_handoff: p.newton_handoff,
+            newton_max_steps: self.newton.max_steps,
+            newton_accept_floor_units: self.newton.accept_floor_units,
+            neighbor_skin: self.neighbors.skin,
+            moduli: Some(msg::ModuliSettings {
+                dense_fallback_max: self.moduli.dense_fallback_max as u64,
+                eigen_cutoff: self.moduli.eigen_cutoff,
+                lu_residual_max: self.moduli.lu_residual_max,
+            }),
+            newton_backtracks: self.newton.backtracks,
+            newton_converged_floor_units: self.newton.converged_floor_units,
+        }
+    }
+}
+
+/// The run parameters a header records. A header whose parameters do not
+/// validate, or whose target ladder does not follow from them, is refused.
+pub fn params_from_header(h: &msg::RunHeader) -> Result<RunParams, ProtocolError> {
+    let f = h
+        .fire
+        .as_ref()
+        .ok_or_else(|| bad("header has no FIRE settings"))?;
+    let mut p = RunParams::new(h.dim as usize, h.n as usize, h.alpha, h.seed);
+    p.size_ratio = h.size_ratio;
+    p.diameters = Some(h.diameters.clone());
+    p.protocol = ProtocolParams {
+        pressure_min: h.pressure_min,
+        pressure_max: h.pressure_max,
+        per_decade: h.per_decade,
+        zeta: h.zeta,
+        phi_initial: h.phi_initial,
+        dphi_initial: h.dphi_initial,
+        bracket_rel_width: h.bracket_rel_width,
+        bracket_changes: h.bracket_changes,
+        max_changes_per_interval: h.max_changes_per_interval,
+        max_steps_per_target: h.max_steps_per_target,
+        seed_pressure: if h.alpha > 2.0 {
+            h.seed_pressure
+        } else {
+            ProtocolParams::for_alpha(h.alpha).seed_pressure
+        },
+        numeric_dgamma: h.numeric_dgamma,
+        numeric_g: h.numeric_g,
+        secant_steps: h.secant_steps,
+        // Format 1.0 files have no protocol field: they were all reference runs.
+        mode: match msg::Protocol::try_from(h.protocol) {
+            Ok(msg::Protocol::Newton) => ProtocolMode::Newton,
+            Ok(msg::Protocol::Reference | msg::Protocol::Unspecified) => ProtocolMode::Reference,
+            Err(_) => {
+                return Err(bad(format!(
+                    "unknown protocol {} in the header",
+                    h.protocol
+                )));
+            }
+        },
+        newton_handoff: if h.newton_handoff > 0.0 {
+            h.newton_handoff
+        } else {
+            ProtocolParams::for_alpha(h.alpha).newton_handoff
+        },
+    };
+    // Format 1.1 added Newton's step cap and acceptance, 1.2 the rest.
+    if h.newton_max_steps > 0 {
+        p.newton.max_steps = h.newton_max_steps;
+        p.newton.accept_floor_units = h.newton_accept_floor_units;
+    }
+    if h.newton_backtracks > 0 {
+        p.newton.backtracks = h.newton_backtracks;
+        p.newton.converged_floor_units = h.newton_converged_floor_units;
+    }
+    // The skin: format 1.2 records it, older formats in permille (0 in the
+    // earliest files: the default, the only skin those builds used).
+    p.neighbors = if h.neighbor_skin > 0.0 {
+        NeighborParams {
+            skin: h.neighbor_skin,
+        }
+    } else if f.neighbor_skin_permille > 0 {
+        NeighborParams {
+            skin: f64::from(f.neighbor_skin_permille) / 1000.0,
+        }
+    } else {
+        NeighborParams::default()
+    };
+    if let Some(m) = &h.moduli {
+        p.moduli = ModuliParams {
+            dense_fallback_max: usize::try_from(m.dense_fallback_max)
+                .map_err(|_| bad("the header's dense_fallback_max does not fit this machine"))?,
+            eigen_cutoff: m.eigen_cutoff,
+            lu_residual_max: m.lu_residual_max,
+        };
+    }
+    p.fire = FireParams {
+        dt_start: f.dt_start,
+        dt_max: f.dt_max,
+        dt_min: f.dt_min,
+        n_min: f.n_min,
+        f_inc: f.f_inc,
+        f_dec: f.f_dec,
+        alpha_start: f.alpha_start,
+        f_alpha: f.f_alpha,
+        force_tol_sq: f.force_tol_sq,
+        unjammed_energy_per_particle: f.unjammed_energy_per_particle,
+        max_iterations: f.max_iterations,
+        stall_window: f.stall_window,
+        floor_factor: f.floor_factor,
+    };
+    p.command_line = h.command_line.clone();
+    // A recording made with --no-timings continues without timings.
+    p.no_timings = h.wall_start_unix_ms == 0;
+    p.validate()?;
+    if p.protocol.targets() != h.pressure_targets {
+        return Err(bad(
+            "the header's target ladder does not match its parameters",
+        ));
+    }
+    Ok(p)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::elastic::NewtonParams;
+
+    /// Parameters with every field away from its default, written out in
+    /// full (a field added to any of these structs breaks this until it is
+    /// set here, so the round trip below keeps covering every field).
+    fn every_field_set() -> RunParams {
+        RunParams {
+            dim: 3,
+            n: 64,
+            alpha: 2.5,
+            seed: 11,
+            size_ratio: 1.3,
+            diameters: Some(crate::space::bidisperse_diameters(64, 1.3)),
+            protocol: ProtocolParams {
+                pressure_min: 1e-9,
+                pressure_max: 1e-3,
+                per_decade: 4,
+                zeta: 1e-6,
+                phi_initial: 0.004,
+                dphi_initial: 0.02,
+                bracket_rel_width: 1e-3,
+                bracket_changes: false,
+                max_changes_per_interval: 17,
+                max_steps_per_target: 1234,
+                seed_pressure: 3e-7,
+                numeric_dgamma: 2e-6,
+                numeric_g: true,
+                secant_steps: true,
+                mode: ProtocolMode::Reference,
+                newton_handoff: 0.25,
+            },
+            fire: FireParams {
+                dt_start: 0.04,
+                dt_max: 0.4,
+                dt_min: 1e-4,
+                n_min: 7,
+                f_inc: 1.2,
+                f_dec: 0.4,
+                alpha_start: 0.2,
+                f_alpha: 0.98,
+                force_tol_sq: 1e-30,
+                unjammed_energy_per_particle: 1e-21,
+                max_iterations: 99_999,
+                stall_window: 321,
+                floor_factor: 8.0,
+            },
+            newton: NewtonParams {
+                max_steps: 9,
+                backtracks: 4,
+                converged_floor_units: 2.0,
+                accept_floor_units: 3.0,
+            },
+            neighbors: NeighborParams { skin: 0.25 },
+            moduli: ModuliParams {
+                dense_fallback_max: 500,
+                eigen_cutoff: 1e-11,
+                lu_residual_max: 1e-9,
+            },
+            no_timings: false,
+            command_line: "jamrec run --dim 3 --n 64".into(),
+        }
+    }
+
+    #[test]
+    fn every_parameter_survives_the_header() {
+        let p = every_field_set();
+        p.validate().expect("valid");
+        // Nothing equals its default, or the round trip would prove little.
+        let d = RunParams::new(3, 64, 2.5, 11);
+        assert_ne!(p.protocol, d.protocol);
+        assert_ne!(p.fire, d.fire);
+        assert_ne!(p.newton, d.newton);
+        assert_ne!(p.neighbors, d.neighbors);
+        assert_ne!(p.moduli, d.moduli);
+        let back = params_from_header(&p.header(1_700_000_000_000)).expect("read back");
+        assert_eq!(back, p);
+        // Without timings, the header says so and the round trip keeps it.
+        let quiet = RunParams {
+            no_timings: true,
+            ..p.clone()
+        };
+        assert_eq!(params_from_header(&quiet.header(0)).expect("read"), quiet);
+        // The defaults of a plain run survive too (alpha 2: no seed pressure).
+        let mut plain = RunParams::new(2, 32, 2.0, 1);
+        plain.diameters = Some(plain.diameters());
+        assert_eq!(params_from_header(&plain.header(5)).expect("read"), plain);
+    }
+
+    #[test]
+    fn a_header_of_format_1_1_reads_the_settings_it_lacks_as_their_defaults() {
+        let p = RunParams::new(2, 32, 2.0, 1);
+        let mut h = p.header(5);
+        h.format = Some(msg::FormatVersion { major: 1, minor: 1 });
+        h.neighbor_skin = 0.0;
+        h.moduli = None;
+        h.newton_backtracks = 0;
+        h.newton_converged_floor_units = 0.0;
+        let back = params_from_header(&h).expect("read");
+        assert_eq!(back.neighbors, NeighborParams::default());
+        assert_eq!(back.moduli, ModuliParams::default());
+        assert_eq!(back.newton, NewtonParams::default());
+        // A 1.1 header with another skin (in permille) keeps it.
+        h.fire.as_mut().expect("fire").neighbor_skin_permille = 400;
+        assert_eq!(params_from_header(&h).expect("read").neighbors.skin, 0.4);
+    }
+
+    #[test]
+    fn an_unknown_protocol_is_refused() {
+        let mut h = RunParams::new(2, 32, 2.0, 1).header(5);
+        h.protocol = 99;
+        let e = params_from_header(&h).expect_err("refused");
+        assert!(e.to_string().contains("unknown protocol 99"), "{e}");
+    }
+}
