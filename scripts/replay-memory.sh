@@ -5,10 +5,12 @@
 #
 #   scripts/replay-memory.sh [COUNTS...]      # default: 100 1000
 #
-# The binaries are taken from $CARGO_TARGET_DIR/release (default ./target).
+# The binaries are taken from $CARGO_TARGET_DIR/release (default ./target);
+# JAMREPLAY=path measures another jamreplay on the same recordings.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bin="${CARGO_TARGET_DIR:-$PWD/target}/release"
+replay="${JAMREPLAY:-$bin/jamreplay}"
 counts=("$@")
 [ ${#counts[@]} -gt 0 ] || counts=(100 1000)
 work=$(mktemp -d)
@@ -25,7 +27,7 @@ for count in "${counts[@]}"; do
     done
     for cmd in report archive; do
         out="$work/out-$cmd-$count"
-        /usr/bin/time -v -o "$work/time" "$bin/jamreplay" "$cmd" "$dir" --out "$out" >/dev/null
+        /usr/bin/time -v -o "$work/time" "$replay" "$cmd" "$dir" --out "$out" >/dev/null
         rss=$(awk -F': ' '/Maximum resident set size/ {print $2}' "$work/time")
         wall=$(awk -F': ' '/Elapsed \(wall clock\)/ {print $2}' "$work/time")
         printf '%-8s %-8s %14.1f %10s\n' "$cmd" "$count" "$(echo "$rss / 1024" | bc -l)" "$wall"

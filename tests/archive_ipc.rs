@@ -87,13 +87,10 @@ fn read_parquet(path: &Path) -> RecordBatch {
 #[test]
 fn the_arrow_ipc_archive_equals_the_parquet_archive() {
     let runs = recordings();
-    let rows: Vec<RecordingRows> = runs.iter().map(|(_, m, _)| RecordingRows::of(m)).collect();
     let inputs: Vec<ArchiveInput<'_>> = runs
         .iter()
-        .zip(&rows)
-        .map(|((path, _, analysis), rows)| ArchiveInput {
+        .map(|(path, _, analysis)| ArchiveInput {
             path,
-            rows,
             analysis,
             complete: true,
         })
@@ -101,7 +98,11 @@ fn the_arrow_ipc_archive_equals_the_parquet_archive() {
     let dir = jamrec::scratch::tempdir().expect("tempdir");
     let write = |name: &str, options: ArchiveOptions| {
         let root = dir.path().join(name);
-        let written = write_archive(&root, &inputs, true, &options).expect("archive");
+        let rows_of = |i: &ArchiveInput<'_>| {
+            let (_, messages, _) = runs.iter().find(|r| r.0 == i.path).expect("a run");
+            Ok(RecordingRows::of(messages))
+        };
+        let written = write_archive(&root, &inputs, rows_of, &options).expect("archive");
         let listed = files(&root);
         assert_eq!(
             written

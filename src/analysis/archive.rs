@@ -8,9 +8,10 @@
 //! of `d`-lists).
 //!
 //! A recording's messages are needed only for what [`RecordingRows`] keeps
-//! of them, so a reader of many recordings can drop each one's messages as
-//! soon as it has analysed it. The tables are built once ([`tables`]) per
-//! partition and written in one of two
+//! of them, and only while its rows are written: a reader of many
+//! recordings drops each one's messages as soon as it has analysed it, and
+//! [`write_archive`] asks for the rows again, a few recordings at a time.
+//! The tables are built per partition and written in one of two
 //! [`Format`]s: Parquet (zstd by default; the metadata as the file's
 //! key-value metadata) or Arrow IPC files (`.arrow`, the Feather v2 format;
 //! uncompressed by default so readers can memory-map them; the metadata as
@@ -18,12 +19,10 @@
 //! its partition directory and renamed into place when complete, so a reader
 //! never sees half a file.
 
-mod atomic;
 mod format;
-mod ipc_writer;
-mod parquet_writer;
 mod rows;
 mod table;
+mod table_file;
 mod tables;
 
 pub use format::{ArchiveOptions, Compression, Format};
@@ -39,6 +38,8 @@ use arrow::record_batch::RecordBatch;
 
 use super::{GroupKey, RunAnalysis};
 use table::Table;
+use table_file::TableFile;
+use tables::{Streamed, TABLES};
 
 /// The metadata key naming the table.
 pub const TABLE_KEY: &str = "jamrec.table";
@@ -81,6 +82,14 @@ pub enum ArchiveError {
         /// The cause.
         source: arrow::error::ArrowError,
     },
+    /// A recording's rows could not be read (again) for the tables.
+    #[error("cannot read the rows of {}: {reason}", path.display())]
+    Rows {
+        /// The recording.
+        path: PathBuf,
+        /// Why (one line).
+        reason: String,
+    },
     /// The run headers could not be written as JSON (the tables' metadata).
     #[error("cannot write the run headers as JSON")]
     Json {
@@ -95,28 +104,34 @@ fn headers_json<T: serde::Serialize>(headers: &[T]) -> Result<String, ArchiveErr
     serde_json::to_string(headers).map_err(|source| ArchiveError::Json { source })
 }
 
-/// One recording to archive: the rows kept of its messages and its
-/// analysis.
+/// One recording to archive: where it was read from and its analysis.
 pub struct ArchiveInput<'a> {
     /// Where it was read from.
     pub path: &'a Path,
-    /// What the tables hold of its messages ([`RecordingRows::of`]).
-    pub rows: &'a RecordingRows,
     /// Its analysis.
     pub analysis: &'a RunAnalysis,
     /// Whether it was complete.
     pub complete: bool,
 }
 
+/// The rows of the per-message tables (`steps`, `moduli`, `states`) held in
+/// memory before they are written as one batch (one record batch of an
+/// Arrow IPC file; Parquet's writer cuts its own row groups of up to 2^20
+/// rows): with the analyses, the most an archive holds at once.
+pub const BATCH_ROWS: usize = 1 << 18;
+
 /// Writes the archive of `inputs` under `root` in the format and compression
-/// of `options`; returns the files written.
+/// of `options`; returns the files written, per partition in the order of
+/// the tables. The per-message tables are filled a few recordings at a time
+/// from `rows_of` (which reads a recording's [`RecordingRows`], e.g. from
+/// its file, when it is needed), so memory does not grow with the number of
+/// recordings beyond their analyses.
 pub fn write_archive(
     root: &Path,
     inputs: &[ArchiveInput<'_>],
-    include_point: bool,
+    mut rows_of: impl FnMut(&ArchiveInput<'_>) -> Result<RecordingRows, ArchiveError>,
     options: &ArchiveOptions,
 ) -> Result<Vec<PathBuf>, ArchiveError> {
-    let _ = include_point;
     let mut groups: BTreeMap<GroupKey, Vec<&ArchiveInput<'_>>> = BTreeMap::new();
     for i in inputs {
         groups
@@ -131,24 +146,64 @@ pub fn write_archive(
             .map(|m| &m.analysis.trajectory.header)
             .collect();
         let headers_json = headers_json(&headers)?;
-        for (name, table) in tables::tables(&members, key)? {
-            let Some(batch) = record_batch(name, key, table, &headers_json)? else {
-                continue;
-            };
-            let dir = partition_dir(root, name, key);
-            std::fs::create_dir_all(&dir).map_err(|source| ArchiveError::Io {
-                path: dir.clone(),
-                source,
-            })?;
-            let path = dir.join(format!("part-0.{}", options.format.extension()));
-            atomic::write(&path, |out| match options.format {
-                Format::Parquet => parquet_writer::write(out, name, &batch, options.compression),
-                Format::Arrow => ipc_writer::write(out, name, &batch, options.compression),
-            })?;
-            written.push(path);
+        let mut files: BTreeMap<&'static str, PathBuf> = BTreeMap::new();
+        for (name, table) in tables::analysis_tables(&members, key) {
+            if let Some(batch) = record_batch(name, key, table, &headers_json)? {
+                let mut file = create(root, name, key, &batch, options)?;
+                file.write(&batch)?;
+                files.insert(name, file.finish()?);
+            }
         }
+        let mut streams: [Option<TableFile>; 3] = [None, None, None];
+        let mut pending: Vec<(&str, RecordingRows)> = Vec::new();
+        let mut pending_rows = 0;
+        for (k, m) in members.iter().enumerate() {
+            let rows = rows_of(m)?;
+            pending_rows += Streamed::ALL.iter().map(|s| s.rows(&rows)).sum::<usize>();
+            pending.push((m.analysis.trajectory.header.run_id.as_str(), rows));
+            if pending_rows >= BATCH_ROWS || k + 1 == members.len() {
+                for (s, file) in Streamed::ALL.into_iter().zip(streams.iter_mut()) {
+                    let table = s.table(&pending, key.dim as i32)?;
+                    let Some(batch) = record_batch(s.name(), key, table, &headers_json)? else {
+                        continue;
+                    };
+                    if file.is_none() {
+                        *file = Some(create(root, s.name(), key, &batch, options)?);
+                    }
+                    if let Some(f) = file.as_mut() {
+                        f.write(&batch)?;
+                    }
+                }
+                pending.clear();
+                pending_rows = 0;
+            }
+        }
+        for (s, file) in Streamed::ALL.into_iter().zip(streams) {
+            if let Some(f) = file {
+                files.insert(s.name(), f.finish()?);
+            }
+        }
+        written.extend(TABLES.iter().filter_map(|name| files.remove(name)));
     }
     Ok(written)
+}
+
+/// The file of table `name` in partition `key`, its directory created, for
+/// batches like `batch`.
+fn create(
+    root: &Path,
+    name: &'static str,
+    key: GroupKey,
+    batch: &RecordBatch,
+    options: &ArchiveOptions,
+) -> Result<TableFile, ArchiveError> {
+    let dir = partition_dir(root, name, key);
+    std::fs::create_dir_all(&dir).map_err(|source| ArchiveError::Io {
+        path: dir.clone(),
+        source,
+    })?;
+    let path = dir.join(format!("part-0.{}", options.format.extension()));
+    TableFile::create(&path, name, batch.schema().as_ref(), options)
 }
 
 /// `<root>/<table>/dim=<d>/n=<n>/alpha_milli=<a>`.

@@ -8,7 +8,8 @@ pub enum Format {
     #[default]
     Parquet,
     /// Arrow IPC files (`.arrow`: the Arrow file format, also known as
-    /// Feather v2), one record batch each.
+    /// Feather v2): one record batch per [`BATCH_ROWS`](super::BATCH_ROWS)
+    /// rows or fewer, so one for all but the largest partitions.
     Arrow,
 }
 

@@ -1,46 +1,94 @@
 //! The seven tables of the archive, built from the recordings of one
 //! partition `(dim, n, alpha_milli)`: `runs` (one row per recording),
-//! `steps`, `states` and `moduli` (one row per message; states and moduli of
-//! the ladder only), `changes` (classified), `families` (with their fits) and
-//! `fits` (the p-norm fit of the ensemble mean of G, one row or none).
+//! `changes` (classified), `families` (with their fits) and `fits` (the
+//! p-norm fit of the ensemble mean of G, one row or none), from the runs'
+//! analyses; `steps`, `states` and `moduli` (one row per message; states
+//! and moduli of the ladder only), from the rows of a few recordings at a
+//! time ([`Streamed`]), so no partition is ever held in memory whole.
 
 use std::collections::BTreeMap;
 
 use super::ArchiveError;
-use super::ArchiveInput;
 use super::table::Table;
+use super::{ArchiveInput, RecordingRows};
 use crate::analysis::fit::{fit_family, fit_pnorm, scales};
 use crate::analysis::{ChangeKind, GroupKey, grid};
 use crate::msg;
 
-/// Every table of the partition `key`, named, in the order they are written.
-pub(super) fn tables(
+/// Every table's name, in the order its files are listed.
+pub(super) const TABLES: [&str; 7] = [
+    "runs", "steps", "moduli", "changes", "families", "fits", "states",
+];
+
+/// The tables of the partition `key` built from the analyses, named.
+pub(super) fn analysis_tables(
     members: &[&ArchiveInput<'_>],
     key: GroupKey,
-) -> Result<Vec<(&'static str, Table)>, ArchiveError> {
-    Ok(vec![
+) -> Vec<(&'static str, Table)> {
+    vec![
         ("runs", runs_table(members)),
-        ("steps", steps_table(members)),
-        ("moduli", moduli_table(members)),
         ("changes", changes_table(members)),
         ("families", families_table(members)),
         ("fits", fits_table(members, key)),
-        ("states", states_table(members, key.dim as i32)?),
-    ])
+    ]
 }
 
-fn run_ids<'a, 'b, T>(
-    members: &'a [&'a ArchiveInput<'b>],
-    f: impl Fn(&'a ArchiveInput<'b>) -> Vec<T>,
-) -> (Vec<String>, Vec<T>) {
+/// The tables built from recordings' rows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Streamed {
+    /// `steps`.
+    Steps,
+    /// `moduli`.
+    Moduli,
+    /// `states`.
+    States,
+}
+
+impl Streamed {
+    /// All of them.
+    pub(super) const ALL: [Self; 3] = [Self::Steps, Self::Moduli, Self::States];
+
+    /// The table's name.
+    pub(super) fn name(self) -> &'static str {
+        match self {
+            Self::Steps => "steps",
+            Self::Moduli => "moduli",
+            Self::States => "states",
+        }
+    }
+
+    /// Its number of rows in one recording.
+    pub(super) fn rows(self, r: &RecordingRows) -> usize {
+        match self {
+            Self::Steps => r.steps.len(),
+            Self::Moduli => r.moduli.len(),
+            Self::States => r.states.len(),
+        }
+    }
+
+    /// The table of `runs` (run id, rows) in dimension `d`.
+    pub(super) fn table(
+        self,
+        runs: &[(&str, RecordingRows)],
+        d: i32,
+    ) -> Result<Table, ArchiveError> {
+        Ok(match self {
+            Self::Steps => steps_table(runs),
+            Self::Moduli => moduli_table(runs),
+            Self::States => states_table(runs, d)?,
+        })
+    }
+}
+
+fn run_ids<'a, T>(
+    runs: &'a [(&str, RecordingRows)],
+    f: impl Fn(&'a RecordingRows) -> &'a [T],
+) -> (Vec<String>, Vec<&'a T>) {
     let mut ids = Vec::new();
     let mut rows = Vec::new();
-    for m in members {
-        let v = f(m);
-        ids.extend(std::iter::repeat_n(
-            m.analysis.trajectory.header.run_id.clone(),
-            v.len(),
-        ));
+    for (id, r) in runs {
+        let v = f(r);
+        ids.extend(std::iter::repeat_n((*id).to_string(), v.len()));
         rows.extend(v);
     }
     (ids, rows)
@@ -99,8 +147,8 @@ fn runs_table(members: &[&ArchiveInput<'_>]) -> Table {
     t
 }
 
-fn steps_table(members: &[&ArchiveInput<'_>]) -> Table {
-    let (ids, steps) = run_ids(members, |m| m.rows.steps.iter().collect());
+fn steps_table(runs: &[(&str, RecordingRows)]) -> Table {
+    let (ids, steps) = run_ids(runs, |r| &r.steps);
     let mut t = Table::default();
     t.str("run_id", ids);
     t.u64("step", steps.iter().map(|s| s.step).collect());
@@ -133,8 +181,8 @@ fn steps_table(members: &[&ArchiveInput<'_>]) -> Table {
     t
 }
 
-fn states_table(members: &[&ArchiveInput<'_>], d: i32) -> Result<Table, ArchiveError> {
-    let (ids, states) = run_ids(members, |m| m.rows.states.iter().collect());
+fn states_table(runs: &[(&str, RecordingRows)], d: i32) -> Result<Table, ArchiveError> {
+    let (ids, states) = run_ids(runs, |r| &r.states);
     let mut t = Table::default();
     t.str("run_id", ids);
     t.u64(
@@ -177,8 +225,8 @@ fn states_table(members: &[&ArchiveInput<'_>], d: i32) -> Result<Table, ArchiveE
     Ok(t)
 }
 
-fn moduli_table(members: &[&ArchiveInput<'_>]) -> Table {
-    let (ids, rows) = run_ids(members, |m| m.rows.moduli.iter().collect());
+fn moduli_table(runs: &[(&str, RecordingRows)]) -> Table {
+    let (ids, rows) = run_ids(runs, |r| &r.moduli);
     let mut t = Table::default();
     t.str("run_id", ids);
     t.u64("state_index", rows.iter().map(|s| s.state_index).collect());
@@ -197,7 +245,13 @@ fn moduli_table(members: &[&ArchiveInput<'_>]) -> Table {
 }
 
 fn changes_table(members: &[&ArchiveInput<'_>]) -> Table {
-    let (ids, rows) = run_ids(members, |m| m.analysis.changes.clone());
+    let mut ids = Vec::new();
+    let mut rows = Vec::new();
+    for m in members {
+        let id = &m.analysis.trajectory.header.run_id;
+        ids.extend(std::iter::repeat_n(id.clone(), m.analysis.changes.len()));
+        rows.extend(m.analysis.changes.iter());
+    }
     let mut t = Table::default();
     t.str("run_id", ids);
     t.u64(

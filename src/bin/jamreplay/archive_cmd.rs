@@ -58,21 +58,17 @@ impl ArchiveArgs {
 /// Writes the archive of `runs`; returns what to print.
 pub fn archive(runs: &[Loaded], a: &ArchiveArgs) -> anyhow::Result<String> {
     let o = &a.output;
-    let inputs = runs
+    let inputs: Vec<ArchiveInput<'_>> = runs
         .iter()
-        .map(|r| {
-            Ok(ArchiveInput {
-                path: &r.path,
-                rows: r
-                    .rows
-                    .as_ref()
-                    .ok_or_else(|| anyhow::anyhow!("{}: rows not kept", r.path.display()))?,
-                analysis: &r.analysis,
-                complete: r.complete,
-            })
+        .map(|r| ArchiveInput {
+            path: &r.path,
+            analysis: &r.analysis,
+            complete: r.complete,
         })
-        .collect::<anyhow::Result<Vec<_>>>()?;
-    let files = write_archive(&o.out, &inputs, !o.common.exclude_point, &a.options())?;
+        .collect();
+    // Each recording is read again when its rows are written: the archive
+    // never holds more than a batch of them.
+    let files = write_archive(&o.out, &inputs, crate::load::rows_of, &a.options())?;
     let mut text = format!(
         "{} recordings archived into {} files under {}\n",
         runs.len(),

@@ -2763,13 +2763,7 @@ mod tests {
             return;
         };
         let out = std::env::var("JAMREPLAY_FIGS_OUT").unwrap_or_else(|_| "/tmp/figs".into());
-        let inputs = crate::load::load(
-            &[PathBuf::from(input)],
-            true,
-            false,
-            crate::load::Rows::None,
-        )
-        .expect("load");
+        let inputs = crate::load::load(&[PathBuf::from(input)], true, false).expect("load");
         let figs = write_figures(&inputs.runs, Path::new(&out)).expect("figures");
         for f in &figs {
             println!("{}: {}\n  {}\n", f.name, f.png.display(), f.caption);

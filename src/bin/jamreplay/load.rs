@@ -11,13 +11,14 @@
 //! Recordings are read one at a time: each one's messages are analysed and
 //! dropped before the next is read, and what is kept of a run is its
 //! analysis without the contact networks and the changes' end states (which
-//! only the analysis needs), the one change figure 9 could show, and, for
-//! `archive`, the rows of its tables ([`RecordingRows`]). The memory of a
-//! replay grows with the number of runs by those, not by their messages.
+//! only the analysis needs) and the one change figure 9 could show. The
+//! memory of a replay grows with the number of runs by those, not by their
+//! messages; `archive` reads each recording a second time for the rows of
+//! its per-message tables ([`rows_of`]).
 
 use std::path::{Path, PathBuf};
 
-use jamrec::analysis::archive::RecordingRows;
+use jamrec::analysis::archive::{ArchiveError, ArchiveInput, RecordingRows};
 use jamrec::analysis::{RunAnalysis, analyze};
 use jamrec::record::read_recording;
 
@@ -38,17 +39,6 @@ pub struct Loaded {
     pub damage: Option<String>,
     /// The change figure 9 would show of this run.
     pub snapshot: Option<SnapshotChange>,
-    /// What the archive's tables hold of its messages ([`Rows::Archive`]).
-    pub rows: Option<RecordingRows>,
-}
-
-/// What to keep of each recording's messages beyond its analysis.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Rows {
-    /// Nothing (tables, report).
-    None,
-    /// The archive's rows.
-    Archive,
 }
 
 /// A file left out of the analysis.
@@ -107,12 +97,7 @@ fn is_recording(p: &Path) -> bool {
 /// line per partial, damaged or skipped file on stderr. Fails (printing
 /// nothing) when nothing is found, a path does not exist, no recording can
 /// be analysed, or with `strict` a recording is damaged or unreadable.
-pub fn load(
-    inputs: &[PathBuf],
-    include_point: bool,
-    strict: bool,
-    rows: Rows,
-) -> anyhow::Result<Inputs> {
+pub fn load(inputs: &[PathBuf], include_point: bool, strict: bool) -> anyhow::Result<Inputs> {
     let mut files = Vec::new();
     for i in inputs {
         collect(i, &mut files)?;
@@ -133,7 +118,7 @@ pub fn load(
     };
     let mut lines = Vec::new();
     for path in files {
-        match load_one(&path, include_point, rows) {
+        match load_one(&path, include_point) {
             Ok((run, minor)) => {
                 let shown = path.display();
                 if let Some(minor) = minor {
@@ -180,7 +165,7 @@ pub fn load(
 
 /// One recording, read and analysed, with its format minor version when it
 /// is newer than this reader's.
-fn load_one(path: &Path, include_point: bool, rows: Rows) -> anyhow::Result<(Loaded, Option<u32>)> {
+fn load_one(path: &Path, include_point: bool) -> anyhow::Result<(Loaded, Option<u32>)> {
     let rec = read_recording(path)?;
     let mut analysis = analyze(&rec.messages, include_point).map_err(|e| match &rec.damage {
         Some(d) if rec.is_damaged() => {
@@ -199,8 +184,18 @@ fn load_one(path: &Path, include_point: bool, rows: Rows) -> anyhow::Result<(Loa
         complete: rec.is_complete(),
         damaged: rec.is_damaged(),
         snapshot,
-        rows: (rows == Rows::Archive).then(|| RecordingRows::of(&rec.messages)),
         damage: rec.damage,
     };
     Ok((run, rec.newer_minor))
+}
+
+/// The rows of the archive's per-message tables of a recording already
+/// loaded, read from its file again (the same messages: a damaged file is
+/// used up to the same damage).
+pub fn rows_of(input: &ArchiveInput<'_>) -> Result<RecordingRows, ArchiveError> {
+    let rec = read_recording(input.path).map_err(|e| ArchiveError::Rows {
+        path: input.path.to_path_buf(),
+        reason: e.to_string(),
+    })?;
+    Ok(RecordingRows::of(&rec.messages))
 }

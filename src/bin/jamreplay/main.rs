@@ -105,12 +105,7 @@ fn main() -> ExitCode {
         Command::Ensemble(c) => (c, report::Which::Ensemble),
     };
     let common = &table.common;
-    let runs = match load::load(
-        &common.runs,
-        !common.exclude_point,
-        common.strict,
-        load::Rows::None,
-    ) {
+    let runs = match load::load(&common.runs, !common.exclude_point, common.strict) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: {e:#}");
@@ -158,17 +153,7 @@ fn write_dir(command: &Command, o: &Output) -> ExitCode {
         );
         return ExitCode::from(exit::BAD_INPUT);
     }
-    let rows = if matches!(command, Command::Archive(_)) {
-        load::Rows::Archive
-    } else {
-        load::Rows::None
-    };
-    let runs = match load::load(
-        &o.common.runs,
-        !o.common.exclude_point,
-        o.common.strict,
-        rows,
-    ) {
+    let runs = match load::load(&o.common.runs, !o.common.exclude_point, o.common.strict) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: {e:#}");
