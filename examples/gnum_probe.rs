@@ -1,3 +1,9 @@
+//! Analytic G against the numerical G (strain steps of several sizes, each
+//! re-minimized with FIRE) on onset packings of seeds 5 to 7 (2D N = 32,
+//! alpha 2): how the numerical estimate depends on its strain step.
+//!
+//! `cargo run --release --example gnum_probe`
+
 use jamrec::elastic::{ModuliParams, analytic_moduli};
 use jamrec::energy::{ForceField, Observables, PowerLaw};
 use jamrec::minimize::{FireParams, minimize};

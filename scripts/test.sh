@@ -16,8 +16,8 @@ cd "$(dirname "$0")/.."
 # first command (`cargo run --release -- run`) builds into, so the two share
 # one build; CI sets CARGO_TARGET_DIR to a directory kept between runs.
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$PWD/target}"
-cargo build --release --locked --all-targets
-cargo test --release --locked -- --test-threads="${JAMREC_TEST_THREADS:-2}"
+cargo build --release --locked --workspace --all-targets
+cargo test --release --locked --workspace -- --test-threads="${JAMREC_TEST_THREADS:-2}"
 scripts/python-tests.sh
 tests/viewer/screenshot.sh
 scripts/slurm-test.sh

@@ -23,9 +23,6 @@ use crate::{Failure, progress::ProgressSink, table};
 pub struct RunArgs {
     #[command(flatten)]
     settings: RunSettings,
-    /// Read settings from a TOML file (keys = flag names)
-    #[arg(long, value_name = "FILE.toml")]
-    config: Option<PathBuf>,
     /// Also stream the run into a Rerun recording file
     #[arg(long, value_name = "FILE.rrd")]
     rerun_save: Option<PathBuf>,
@@ -61,7 +58,7 @@ fn plan(args: RunArgs) -> Result<Plan, Failure> {
     let mut resume = None;
     if let Some(from) = &args.resume_from {
         let mut flags = args.settings.physics_flags();
-        if args.config.is_some() {
+        if args.settings.config.is_some() {
             flags.push("--config");
         }
         if !flags.is_empty() {
@@ -76,10 +73,10 @@ fn plan(args: RunArgs) -> Result<Plan, Failure> {
         }
         resume = Some((rec.messages, args.from_state));
     }
-    let s = match &args.config {
+    let s = match args.settings.config.clone() {
         Some(p) => args
             .settings
-            .over(RunSettings::load(p).map_err(Failure::input)?),
+            .over(RunSettings::load(&p).map_err(Failure::input)?),
         None => args.settings,
     };
     let mut params = RunParams::new(

@@ -1,6 +1,6 @@
 //! The settings of `jamrec run`, defined once: every field is a flag
 //! (`--per-decade`) and a key of `--config FILE.toml` (`per-decade = 3`),
-//! with the same name and the same help. Flags given on the command line
+//! with the same name and the same help; only `--config` itself is no key. Flags given on the command line
 //! override the file ([`RunSettings::over`]).
 
 use std::path::{Path, PathBuf};
@@ -8,14 +8,14 @@ use std::path::{Path, PathBuf};
 use clap::{Args, ValueEnum};
 use serde::Deserialize;
 
-/// `--protocol`.
+/// `--protocol`. (The variants have no doc comments: clap would show them
+/// as a list in `--help`, and the flag's own help says what they are.)
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Deserialize)]
 #[serde(rename_all = "lowercase")]
-pub enum ProtocolChoice {
-    /// Newton's method at fixed network: force balance at the rounding
-    /// floor, changes located to a few ulps of phi
+pub(crate) enum ProtocolChoice {
+    // Newton's method at fixed network.
     Newton,
-    /// FIRE to its floor and bisection in P (PHYSICS.md 5)
+    // FIRE to its floor, bisection in P.
     Reference,
 }
 
@@ -23,7 +23,7 @@ pub enum ProtocolChoice {
 /// `None` (or `false` for a switch) is "not given": the default applies.
 #[derive(Debug, Default, Args, Deserialize)]
 #[serde(rename_all = "kebab-case", deny_unknown_fields)]
-pub struct RunSettings {
+pub(crate) struct RunSettings {
     /// Dimension: 2 (disks) or 3 (spheres) [default: 2]
     #[arg(long)]
     pub dim: Option<usize>,
@@ -61,6 +61,10 @@ pub struct RunSettings {
     /// Directory of the run's recording, <run-id>.mcap [default: runs]
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Read settings from a TOML file (keys = flag names)
+    #[arg(long, value_name = "FILE.toml")]
+    #[serde(skip)]
+    pub config: Option<PathBuf>,
     /// Overwrite existing outputs
     #[arg(long)]
     #[serde(default)]
@@ -130,7 +134,7 @@ impl RunSettings {
         let flags = self;
         over!(flags, file;
             options: dim, n, alpha, seed, p_min, p_max, per_decade, zeta, numeric_dgamma,
-                jsonl, out, seed_pressure, bracket_width, protocol, newton_handoff,
+                jsonl, out, config, seed_pressure, bracket_width, protocol, newton_handoff,
                 dphi_initial, max_fire_iterations, size_ratio;
             switches: numeric_g, force, no_timings, no_brackets, secant, quiet)
     }
@@ -237,6 +241,7 @@ mod tests {
         let flags: Vec<String> = cmd
             .get_arguments()
             .filter_map(|a| a.get_long().map(str::to_owned))
+            .filter(|f| f != "config")
             .collect();
         let keys: Vec<String> = EVERY_KEY
             .lines()

@@ -48,6 +48,7 @@ pub struct Common {
 /// Commands that print a table (or JSON) on stdout.
 #[derive(Debug, Args)]
 pub struct Table {
+    /// The inputs.
     #[command(flatten)]
     pub common: Common,
     /// JSON on stdout instead of tables
@@ -76,6 +77,7 @@ enum Command {
 /// Commands that write a directory.
 #[derive(Debug, Args)]
 pub struct Output {
+    /// The inputs.
     #[command(flatten)]
     pub common: Common,
     /// Output directory

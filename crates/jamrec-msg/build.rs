@@ -6,9 +6,10 @@
 use std::path::PathBuf;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let proto = "schemas/jamrec/v1/messages.proto";
+    // The schemas live at the top of the workspace (the design card).
+    let proto = "../../schemas/jamrec/v1/messages.proto";
     println!("cargo:rerun-if-changed={proto}");
-    let mut fds = protox::compile([proto], ["schemas"])?;
+    let mut fds = protox::compile([proto], ["../../schemas"])?;
     // Comments and source positions are not needed to decode; without them
     // the descriptor stored with every MCAP channel schema is a fifth as large.
     for file in &mut fds.file {

@@ -13,7 +13,8 @@
 //!   an unfinished file and never crashing on a damaged one (its own MCAP
 //!   parser: `mcap_format` for records, `mcap_chunk` for bounded chunk
 //!   decompression, `mcap_scan` for the walk through the file).
-//! - [`RerunSink`] streams a run into Rerun (an `.rrd` file or a viewer).
+//! - The Rerun sink lives in `jamrec-view` (`RerunSink`): this crate does
+//!   not depend on the Rerun SDK.
 //!
 //! The sink contract: [`Sink::flush`] at every accepted state makes everything
 //! emitted so far durable, so a crash leaves a readable `.partial` record up to
@@ -28,7 +29,6 @@ mod mcap_reader;
 mod mcap_scan;
 mod mcap_sink;
 mod message;
-mod rerun_sink;
 #[cfg(test)]
 mod samples;
 mod sink;
@@ -40,5 +40,4 @@ pub use mcap_reader::{
 };
 pub use mcap_sink::{McapOptions, McapSink};
 pub use message::{Message, TOPICS};
-pub use rerun_sink::{RerunSink, RerunTargets};
 pub use sink::{FanOut, MemorySink, NullSink, Sink};

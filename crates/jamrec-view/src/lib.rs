@@ -27,8 +27,8 @@ use rerun::blueprint::{
     Blueprint, ContainerLike, Horizontal, Spatial2DView, Spatial3DView, TimeSeriesView, Vertical,
 };
 
-use super::{Message, RecordError, Sink};
-use crate::msg;
+use jamrec_msg::msg;
+use jamrec_msg::record::{Message, RecordError, Sink};
 
 /// Where the Rerun stream goes.
 #[derive(Clone, Debug, Default)]

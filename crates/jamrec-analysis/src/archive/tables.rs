@@ -11,9 +11,9 @@ use std::collections::BTreeMap;
 use super::ArchiveError;
 use super::table::Table;
 use super::{ArchiveInput, RecordingRows};
-use crate::analysis::fit::{fit_family, fit_pnorm, scales};
-use crate::analysis::{ChangeKind, GroupKey, grid};
+use crate::fit::{fit_family, fit_pnorm, scales};
 use crate::msg;
+use crate::{ChangeKind, GroupKey, grid};
 
 /// Every table's name, in the order its files are listed.
 pub(super) const TABLES: [&str; 7] = [

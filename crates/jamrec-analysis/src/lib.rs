@@ -1,10 +1,15 @@
 //! The analyses of PHYSICS.md 6 and 7, computed from recorded messages alone.
 //!
-//! This module depends only on the message types ([`crate::msg`]) and the
-//! recording layer's [`Message`](crate::record::Message) / reader, never on
-//! the simulator (`space`, `energy`, `minimize`, `elastic`, `protocol`):
+//! This crate depends only on `jamrec-msg`, the message types
+//! ([`jamrec_msg::msg`]) and the recording layer's
+//! [`Message`](jamrec_msg::record::Message) and reader, never on the
+//! simulator (`jamrec-sim`): an import of it is a compile error.
 //! `jamreplay` rebuilds everything from recordings, and `jamrec run` calls
 //! the same code on its in-memory messages for its summary.
+
+// The recording layer, at the paths the modules use (`crate::msg`,
+// `crate::record`).
+use jamrec_msg::{msg, record};
 
 pub mod archive;
 mod changes;
