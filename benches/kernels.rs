@@ -637,7 +637,7 @@ fn gmod_fire(n: usize) -> FireParams {
 }
 
 /// Stage times (s) of the analytic-moduli pipeline, replicated from
-/// `src/elastic/analytic.rs`: [backbone + Xi + rhs + triplets (lower and
+/// `crates/jamrec-sim/src/elastic/analytic.rs`: [backbone + Xi + rhs + triplets (lower and
 /// full, as the crate does), CSC from triplets, symbolic Cholesky (AMD),
 /// numeric Cholesky, solve], with nnz(L), and whether it is supernodal.
 fn stages<const D: usize>(obs: &Observables<D>, volume: f64) -> ([f64; 5], usize, bool) {
@@ -733,7 +733,7 @@ fn group_gmod(cmd: &str) {
          ((1/N) sum|f|)^2 < 1e-32 / precision floor, capped (1e6 iterations for N <= 4096, 2e5 above); \
          residual = final ((1/N) sum|f|)^2. Timed: `analytic_moduli(&obs, volume, &default)` \
          (backbone, Xi, triplets, CSC, AMD + sparse Cholesky, solve). Stages replicated from \
-         src/elastic/analytic.rs, single runs (median of 3). dHWM = VmHWM increase over the RSS \
+         crates/jamrec-sim/src/elastic/analytic.rs, single runs (median of 3). dHWM = VmHWM increase over the RSS \
          before the first call (clear_refs reset; a lower bound in this process, where the allocator \
          reuses memory of the smaller cases: the gmem child below is the clean number).  "
     );

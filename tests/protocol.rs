@@ -142,7 +142,7 @@ fn report(label: &str, cases: &[Onset]) {
         cases.len(),
         "{label}: every onset packing must be isostatic"
     );
-    // Measured: max 5e-5 (2D N = 32), median ~2e-7; see src/elastic/numeric.rs.
+    // Measured: max 5e-5 (2D N = 32), median ~2e-7; see crates/jamrec-sim/src/elastic/numeric.rs.
     assert!(
         d[d.len() - 1] < 1e-4,
         "{label}: analytic and numerical G disagree: {d:?}"

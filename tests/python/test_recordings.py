@@ -258,7 +258,7 @@ def test_mcap_decodes_and_matches_jsonl(mcap_messages: list, jsonl_messages: lis
     assert not diff.problems, f"{len(diff.problems)} differences, first ones:\n" + "\n".join(diff.problems[:30])
     assert diff.compared_floats > 1000
     if diff.negative_zeros:
-        # Documented in src/record/message.rs; say so in the test log.
+        # Documented in crates/jamrec-msg/src/record/message.rs; say so in the test log.
         print(f"note: {len(diff.negative_zeros)} scalar -0.0 read back as +0.0: {diff.negative_zeros[:5]}")
 
     log_times = [t for _, _, t, _ in mcap_messages]

@@ -4,7 +4,7 @@
 
 Looks at the left half of the image (the blueprint puts the spatial view
 there) and requires many distinct colours plus enough pixels close to the
-particle colours of src/record/rerun_sink.rs: small disks blue (66, 133, 244),
+particle colours of crates/jamrec-view/src/lib.rs: small disks blue (66, 133, 244),
 large disks orange (244, 160, 0). Exit 0 if it does, 1 if not; prints the
 numbers either way (unless --quiet).
 """

@@ -329,7 +329,7 @@ pub fn collapsed(g: f64, p: f64, s: &Scales, alpha: f64) -> (f64, f64) {
 /// `ln x_i` are centred on zero: choose the unit of `x` near the data's
 /// geometric mean if `sigma_prefactor` is to mean much.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct PowerLaw {
+pub struct PowerLawFit {
     /// `c`.
     pub prefactor: f64,
     /// `k`.
@@ -342,7 +342,7 @@ pub struct PowerLaw {
     pub n_points: usize,
 }
 
-impl PowerLaw {
+impl PowerLawFit {
     /// `c x^k`.
     #[must_use]
     pub fn eval(&self, x: f64) -> f64 {
@@ -357,7 +357,7 @@ impl PowerLaw {
 /// number is non-finite (a NaN is an upstream bug, not a point to drop), fewer
 /// than 2 points are usable, or all usable `x` are equal.
 #[must_use]
-pub fn fit_power_law(x: &[f64], y: &[f64]) -> Option<PowerLaw> {
+pub fn fit_power_law(x: &[f64], y: &[f64]) -> Option<PowerLawFit> {
     if x.len() != y.len() || x.iter().chain(y).any(|v| !v.is_finite()) {
         return None;
     }
@@ -379,7 +379,7 @@ pub fn fit_power_law(x: &[f64], y: &[f64]) -> Option<PowerLaw> {
         f64::NAN
     };
     let prefactor = sol.coef[0].exp();
-    Some(PowerLaw {
+    Some(PowerLawFit {
         prefactor,
         exponent: sol.coef[1],
         sigma_prefactor: prefactor * (var * sol.cov_unscaled[(0, 0)]).sqrt(),

@@ -43,7 +43,7 @@ pub struct RunArgs {
 }
 
 /// Validated settings of a run.
-struct Plan {
+struct RunPlan {
     params: RunParams,
     out_file: PathBuf,
     jsonl: Option<PathBuf>,
@@ -54,7 +54,7 @@ struct Plan {
     resume: Option<(Vec<Message>, Option<usize>)>,
 }
 
-fn plan(args: RunArgs) -> Result<Plan, Failure> {
+fn plan(args: RunArgs) -> Result<RunPlan, Failure> {
     let mut resume = None;
     if let Some(from) = &args.resume_from {
         let mut flags = args.settings.physics_flags();
@@ -248,7 +248,7 @@ fn plan(args: RunArgs) -> Result<Plan, Failure> {
             out_dir.display()
         )));
     }
-    Ok(Plan {
+    Ok(RunPlan {
         params,
         out_file,
         jsonl,
@@ -260,9 +260,9 @@ fn plan(args: RunArgs) -> Result<Plan, Failure> {
 }
 
 /// Keeps the messages in memory for the end-of-run analyses.
-struct Collect(std::rc::Rc<std::cell::RefCell<Vec<Message>>>);
+struct KeepMessages(std::rc::Rc<std::cell::RefCell<Vec<Message>>>);
 
-impl Sink for Collect {
+impl Sink for KeepMessages {
     fn emit(&mut self, m: &Message) -> Result<(), jamrec::record::RecordError> {
         self.0.borrow_mut().push(m.clone());
         Ok(())
@@ -337,7 +337,7 @@ pub fn run(args: RunArgs) -> Result<(), Failure> {
     sinks.push(ProgressSink::new(targets, plan.quiet));
     // The end-of-run summary runs the replay analyses on the live messages.
     let live = std::rc::Rc::new(std::cell::RefCell::new(Vec::new()));
-    sinks.push(Collect(live.clone()));
+    sinks.push(KeepMessages(live.clone()));
     let p = &plan.params;
     let result = match (&plan.resume, p.dim) {
         (None, 2) => run_trajectory::<2>(p, &mut sinks),

@@ -55,8 +55,8 @@ pub struct Figure {
 pub fn write_figures(runs: &[Loaded], out_dir: &Path) -> anyhow::Result<Vec<Figure>> {
     std::fs::create_dir_all(out_dir)
         .with_context(|| format!("cannot create {}", out_dir.display()))?;
-    let ctx = Ctx::new(runs);
-    let builders: [fn(&Ctx<'_>) -> Option<Spec>; 10] = [
+    let ctx = FigureInputs::new(runs);
+    let builders: [fn(&FigureInputs<'_>) -> Option<Spec>; 10] = [
         fig_g_vs_p_isostatic,
         fig_a_b_distributions,
         fig_collapse,
@@ -88,14 +88,14 @@ pub fn write_figures(runs: &[Loaded], out_dir: &Path) -> anyhow::Result<Vec<Figu
 type KindKey = (u32, i64);
 
 /// The runs sorted into `(d, N, alpha)` groups, with a colour each.
-struct Ctx<'a> {
+struct FigureInputs<'a> {
     runs: &'a [Loaded],
     groups: BTreeMap<GroupKey, Vec<&'a Loaded>>,
     /// Several `(d, alpha)` kinds: group labels then carry alpha (and d).
     mixed: bool,
 }
 
-impl<'a> Ctx<'a> {
+impl<'a> FigureInputs<'a> {
     fn new(runs: &'a [Loaded]) -> Self {
         let mut groups: BTreeMap<GroupKey, Vec<&'a Loaded>> = BTreeMap::new();
         for r in runs {
@@ -284,7 +284,7 @@ fn sci(x: f64) -> String {
 
 /// 1. `G` vs `P` along the isostatic onset family of every trajectory, with
 ///    its fit `A P^e - B P` (dashed).
-fn fig_g_vs_p_isostatic(ctx: &Ctx<'_>) -> Option<Spec> {
+fn fig_g_vs_p_isostatic(ctx: &FigureInputs<'_>) -> Option<Spec> {
     let mut panels = Vec::new();
     let (mut used, mut fitted) = (0usize, 0usize);
     for kind in ctx.kinds() {
@@ -369,7 +369,7 @@ fn fig_g_vs_p_isostatic(ctx: &Ctx<'_>) -> Option<Spec> {
 }
 
 /// 2. Histograms over trajectories of the isostatic-family `A` and `B`.
-fn fig_a_b_distributions(ctx: &Ctx<'_>) -> Option<Spec> {
+fn fig_a_b_distributions(ctx: &FigureInputs<'_>) -> Option<Spec> {
     coefficient_histograms(
         ctx,
         "a_b_distributions",
@@ -385,7 +385,7 @@ fn fig_a_b_distributions(ctx: &Ctx<'_>) -> Option<Spec> {
 
 /// 10. Histograms of the affine and non-affine coefficients `A_a`, `A_n`
 ///     (fits of `G_a` and `G_n` over the isostatic families).
-fn fig_affine_nonaffine(ctx: &Ctx<'_>) -> Option<Spec> {
+fn fig_affine_nonaffine(ctx: &FigureInputs<'_>) -> Option<Spec> {
     coefficient_histograms(
         ctx,
         "affine_nonaffine",
@@ -407,7 +407,7 @@ type Coefficient<'s> = (&'s str, bool, fn(&IsoFamily) -> Option<f64>);
 /// the groups side by side within each bin. `which`: symbol, whether it is a
 /// coefficient of `P^e` (units of `G / P^e`; else of `P`, dimensionless), value.
 fn coefficient_histograms(
-    ctx: &Ctx<'_>,
+    ctx: &FigureInputs<'_>,
     name: &str,
     title: &str,
     which: [Coefficient<'_>; 2],
@@ -467,7 +467,7 @@ fn coefficient_histograms(
 
 /// Histograms of several groups' values on common bins, each group's bar a
 /// slice of the bin.
-fn dodged_histograms(ctx: &Ctx<'_>, values: &[(&GroupKey, Vec<f64>)]) -> Vec<Hist> {
+fn dodged_histograms(ctx: &FigureInputs<'_>, values: &[(&GroupKey, Vec<f64>)]) -> Vec<Hist> {
     let all: Vec<f64> = values.iter().flat_map(|(_, v)| v.iter().copied()).collect();
     let (lo, hi) = minmax(&all);
     if !(lo.is_finite() && hi.is_finite()) {
@@ -512,7 +512,7 @@ fn dodged_histograms(ctx: &Ctx<'_>, values: &[(&GroupKey, Vec<f64>)]) -> Vec<His
 
 /// 3. The collapse `(G/G_0)(P/P_0)^(-(alpha-3/2)/(alpha-1))` vs `P/P_0` of
 ///    every family with `A, B > 0`, with the master curve.
-fn fig_collapse(ctx: &Ctx<'_>) -> Option<Spec> {
+fn fig_collapse(ctx: &FigureInputs<'_>) -> Option<Spec> {
     let mut panels = Vec::new();
     let mut n_fam = 0usize;
     for kind in ctx.kinds() {
@@ -603,7 +603,7 @@ fn fig_collapse(ctx: &Ctx<'_>) -> Option<Spec> {
 }
 
 /// 4. `DeltaG` across point and jump changes vs `P*`.
-fn fig_delta_g_changes(ctx: &Ctx<'_>) -> Option<Spec> {
+fn fig_delta_g_changes(ctx: &FigureInputs<'_>) -> Option<Spec> {
     let mut panels = Vec::new();
     let (mut n_point, mut n_jump, mut n_dropped) = (0usize, 0usize, 0usize);
     for kind in ctx.kinds() {
@@ -690,7 +690,7 @@ const POINT_LINE: RGBColor = RGBColor(60, 170, 60);
 const JUMP_LINE: RGBColor = RGBColor(200, 50, 50);
 
 /// 5. `G`, `G_f`, `G_r` vs `P` for the trajectory with the most changes.
-fn fig_decomposition(ctx: &Ctx<'_>) -> Option<Spec> {
+fn fig_decomposition(ctx: &FigureInputs<'_>) -> Option<Spec> {
     let r = ctx
         .runs
         .iter()
@@ -805,7 +805,7 @@ type Quantity = (
 );
 
 /// 6. `<G>`, `|<G_f>|`, `<G_r>` vs `P` with standard errors, per group.
-fn fig_ensemble_g(ctx: &Ctx<'_>) -> Option<Spec> {
+fn fig_ensemble_g(ctx: &FigureInputs<'_>) -> Option<Spec> {
     let mut panels = Vec::new();
     let mut notes = Vec::new();
     for (key, members) in &ctx.groups {
@@ -909,7 +909,7 @@ fn fig_ensemble_g(ctx: &Ctx<'_>) -> Option<Spec> {
 }
 
 /// 7. `<G>` vs `P` for every group with its p-norm fit.
-fn fig_ensemble_pnorm(ctx: &Ctx<'_>) -> Option<Spec> {
+fn fig_ensemble_pnorm(ctx: &FigureInputs<'_>) -> Option<Spec> {
     let mut panels = Vec::new();
     let mut fits = Vec::new();
     for kind in ctx.kinds() {
@@ -1015,7 +1015,7 @@ fn fig_ensemble_pnorm(ctx: &Ctx<'_>) -> Option<Spec> {
 }
 
 /// 8. Histogram of `log10 P_-` and the fraction `F(P)` of packings with `G < 0`.
-fn fig_p_minus_and_f(ctx: &Ctx<'_>) -> Option<Spec> {
+fn fig_p_minus_and_f(ctx: &FigureInputs<'_>) -> Option<Spec> {
     let mut panels = Vec::new();
     let dims: BTreeSet<u32> = ctx.groups.keys().map(|k| k.dim).collect();
     let u = if dims.len() == 1 {
@@ -1172,7 +1172,7 @@ pub fn snapshot_change(a: &RunAnalysis) -> Option<SnapshotChange> {
 }
 
 /// 9. One point change (or a jump if there is none): the two bracket states.
-fn fig_snapshot_change(ctx: &Ctx<'_>) -> Option<Spec> {
+fn fig_snapshot_change(ctx: &FigureInputs<'_>) -> Option<Spec> {
     // Candidates: 2D runs with a change whose two ends are complete; prefer a
     // point change, N near 32, then the first.
     let mut best: Option<(&Loaded, &SnapshotChange)> = None;

@@ -100,11 +100,11 @@ fn main() -> ExitCode {
     let (table, which) = match &cli.command {
         Command::Archive(a) => return write_dir(&cli.command, &a.output),
         Command::Report(o) => return write_dir(&cli.command, o),
-        Command::Families(c) => (c, report::Which::Families),
-        Command::Changes(c) => (c, report::Which::Changes),
-        Command::Decompose(c) => (c, report::Which::Decompose),
-        Command::Fit(c) => (c, report::Which::Fit),
-        Command::Ensemble(c) => (c, report::Which::Ensemble),
+        Command::Families(c) => (c, report::TableKind::Families),
+        Command::Changes(c) => (c, report::TableKind::Changes),
+        Command::Decompose(c) => (c, report::TableKind::Decompose),
+        Command::Fit(c) => (c, report::TableKind::Fit),
+        Command::Ensemble(c) => (c, report::TableKind::Ensemble),
     };
     let common = &table.common;
     let runs = match load::load(&common.runs, !common.exclude_point, common.strict) {

@@ -10,9 +10,9 @@ use serde_json::{Value, json};
 
 use crate::load::{Inputs, Loaded, Skipped};
 
-/// Which command.
+/// Which table command.
 #[derive(Clone, Copy, Debug)]
-pub enum Which {
+pub enum TableKind {
     Families,
     Changes,
     Decompose,
@@ -44,14 +44,14 @@ fn run_label(r: &Loaded) -> String {
 /// JSON as entries `{"path", "run_id": null, "skipped": reason}` of the
 /// runs array (`ensemble`: a `skipped` array beside `groups`), in tables as
 /// a `skipped` line each after a `damaged` line for each damaged run used.
-pub fn render(which: Which, inputs: &Inputs, as_json: bool) -> anyhow::Result<String> {
+pub fn render(which: TableKind, inputs: &Inputs, as_json: bool) -> anyhow::Result<String> {
     let runs = &inputs.runs;
     let mut value = match which {
-        Which::Families => families(runs),
-        Which::Changes => changes(runs),
-        Which::Decompose => decompose(runs),
-        Which::Fit => fits(runs),
-        Which::Ensemble => ensemble(runs),
+        TableKind::Families => families(runs),
+        TableKind::Changes => changes(runs),
+        TableKind::Decompose => decompose(runs),
+        TableKind::Fit => fits(runs),
+        TableKind::Ensemble => ensemble(runs),
     };
     list_skipped(&mut value, &inputs.skipped);
     if as_json {
@@ -321,10 +321,10 @@ fn txt(v: &Value) -> String {
     }
 }
 
-fn table(which: Which, runs: &[Loaded], v: &Value) -> String {
+fn table(which: TableKind, runs: &[Loaded], v: &Value) -> String {
     let mut o = String::new();
     match which {
-        Which::Families => {
+        TableKind::Families => {
             for (r, run) in runs.iter().zip(v.as_array().into_iter().flatten()) {
                 let _ = writeln!(o, "{}", run_label(r));
                 let _ = writeln!(
@@ -346,7 +346,7 @@ fn table(which: Which, runs: &[Loaded], v: &Value) -> String {
                 }
             }
         }
-        Which::Changes => {
+        TableKind::Changes => {
             for (r, run) in runs.iter().zip(v.as_array().into_iter().flatten()) {
                 let _ = writeln!(
                     o,
@@ -379,7 +379,7 @@ fn table(which: Which, runs: &[Loaded], v: &Value) -> String {
                 }
             }
         }
-        Which::Decompose => {
+        TableKind::Decompose => {
             for (r, run) in runs.iter().zip(v.as_array().into_iter().flatten()) {
                 let _ = writeln!(o, "{}", run_label(r));
                 let _ = writeln!(
@@ -401,7 +401,7 @@ fn table(which: Which, runs: &[Loaded], v: &Value) -> String {
                 }
             }
         }
-        Which::Fit => {
+        TableKind::Fit => {
             for (r, run) in runs.iter().zip(v.as_array().into_iter().flatten()) {
                 let _ = writeln!(
                     o,
@@ -444,7 +444,7 @@ fn table(which: Which, runs: &[Loaded], v: &Value) -> String {
                 }
             }
         }
-        Which::Ensemble => {
+        TableKind::Ensemble => {
             if v["mixed_groups"].as_bool() == Some(true) {
                 let _ = writeln!(
                     o,
@@ -541,11 +541,11 @@ pub fn write_report(inputs: &Inputs, out: &std::path::Path) -> anyhow::Result<St
         );
     }
     for (name, which) in [
-        ("families", Which::Families),
-        ("changes", Which::Changes),
-        ("decompose", Which::Decompose),
-        ("fit", Which::Fit),
-        ("ensemble", Which::Ensemble),
+        ("families", TableKind::Families),
+        ("changes", TableKind::Changes),
+        ("decompose", TableKind::Decompose),
+        ("fit", TableKind::Fit),
+        ("ensemble", TableKind::Ensemble),
     ] {
         std::fs::write(
             tables.join(format!("{name}.json")),
@@ -558,11 +558,11 @@ pub fn write_report(inputs: &Inputs, out: &std::path::Path) -> anyhow::Result<St
     }
     let figures = crate::figures::write_figures(runs, &out.join("figures"))?;
     md.push_str("## Ensemble\n\n```\n");
-    md.push_str(&render(Which::Ensemble, inputs, false)?);
+    md.push_str(&render(TableKind::Ensemble, inputs, false)?);
     md.push_str("```\n\n## Families and fits\n\n```\n");
-    md.push_str(&render(Which::Fit, inputs, false)?);
+    md.push_str(&render(TableKind::Fit, inputs, false)?);
     md.push_str("```\n\n## Contact changes\n\n```\n");
-    md.push_str(&render(Which::Changes, inputs, false)?);
+    md.push_str(&render(TableKind::Changes, inputs, false)?);
     md.push_str("```\n\n## Figures\n\n");
     for f in &figures {
         let rel = |p: &std::path::Path| p.strip_prefix(out).unwrap_or(p).display().to_string();

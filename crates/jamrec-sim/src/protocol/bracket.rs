@@ -20,7 +20,7 @@ use std::time::Instant;
 
 use super::compress::{Aim, Search, predicted_dphi, reach_target, secant};
 use super::context::Context;
-use super::messages::{StateLabel, displacements, flat, max_norm, max_norm_backbone};
+use super::encode::{StateLabel, displacements, flat, max_norm, max_norm_backbone};
 use super::refine::{Event, Refinement, bisect_in_phi, classify_event, escape, refine_in_phi};
 use super::trial::Trial;
 use super::{ProtocolError, ProtocolMode};

@@ -12,7 +12,7 @@
 //! ladder accepts the state above and flags it, a bracket ends on it).
 
 use super::context::Context;
-use super::messages::{StepLabel, step_message};
+use super::encode::{StepLabel, step_message};
 use super::{ProtocolError, ProtocolMode, Trial};
 use crate::msg;
 

@@ -245,20 +245,16 @@ impl<const D: usize> Context<'_, D> {
     pub fn state_message(
         &mut self,
         t: &Trial<D>,
-        label: super::messages::StateLabel,
+        label: super::encode::StateLabel,
     ) -> crate::msg::PackingState {
         let t0 = Instant::now();
         let soft = crate::elastic::soft_spots(&t.packing, &mut self.field, &t.obs);
         self.counters.moduli_time += t0.elapsed();
-        super::messages::packing_state(t, label, &soft)
+        super::encode::packing_state(t, label, &soft)
     }
 
     /// Analytic moduli of a state (and the numerical G when requested).
-    pub fn moduli(
-        &mut self,
-        t: &Trial<D>,
-        label: super::messages::StateLabel,
-    ) -> crate::msg::Moduli {
+    pub fn moduli(&mut self, t: &Trial<D>, label: super::encode::StateLabel) -> crate::msg::Moduli {
         let t0 = Instant::now();
         let m = crate::elastic::analytic_moduli(
             &t.obs,
@@ -283,6 +279,6 @@ impl<const D: usize> Context<'_, D> {
             )
         });
         self.counters.moduli_time += t0.elapsed();
-        super::messages::moduli(t, &m, g_numeric, label, p.numeric_dgamma)
+        super::encode::moduli(t, &m, g_numeric, label, p.numeric_dgamma)
     }
 }

@@ -4,10 +4,10 @@
 mod bracket;
 mod compress;
 mod context;
+mod encode;
 mod error;
 mod header;
 mod locate;
-mod messages;
 mod params;
 mod refine;
 mod resume;
@@ -15,10 +15,10 @@ mod run;
 mod trial;
 
 pub use context::Counters;
+pub use encode::packing_from_state;
 pub use error::ProtocolError;
 pub use header::params_from_header;
 pub use locate::{LocatedChange, locate_change};
-pub use messages::packing_from_state;
 pub use params::{ProtocolMode, ProtocolParams, RunParams};
 pub use refine::{Event, REFINE_ULPS, Refinement};
 pub use resume::{ResumePoint, resume_point};

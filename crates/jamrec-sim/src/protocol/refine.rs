@@ -45,7 +45,7 @@
 
 use super::bracket::Anchored;
 use super::context::Context;
-use super::messages::{StepLabel, displacements, max_norm_backbone, step_message};
+use super::encode::{StepLabel, displacements, max_norm_backbone, step_message};
 use super::{ProtocolError, Trial};
 use crate::elastic::{FoldPush, NewtonStatus};
 use crate::msg;

@@ -201,7 +201,7 @@ pub fn resume_point<const D: usize>(
             "state {k} does not match the header's dimension and particle count"
         )));
     }
-    let packing = super::messages::packing_from_state::<D>(s);
+    let packing = super::encode::packing_from_state::<D>(s);
     let potential = PowerLaw::new(params.alpha).ok_or_else(|| bad("alpha"))?;
     let mut field = ForceField::<D>::new(potential, packing.max_diameter(), params.neighbors);
     let report = FireReport {

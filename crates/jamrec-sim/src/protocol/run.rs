@@ -17,7 +17,7 @@ use rand::SeedableRng;
 use super::bracket::{Anchored, bracket_interval};
 use super::compress::{Aim, Reached, Search, predicted_dphi, reach_target, secant};
 use super::context::{Context, Counters};
-use super::messages::{StateLabel, StepLabel, displacement_field, step_message};
+use super::encode::{StateLabel, StepLabel, displacement_field, step_message};
 use super::resume::ResumePoint;
 use super::{ProtocolError, RunParams, Trial};
 use crate::energy::{ForceField, PowerLaw};
