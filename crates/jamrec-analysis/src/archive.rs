@@ -157,27 +157,23 @@ pub fn write_archive(
         let mut streams: [Option<TableFile>; 3] = [None, None, None];
         let mut pending: Vec<(&str, RecordingRows)> = Vec::new();
         let mut pending_rows = 0;
-        for (k, m) in members.iter().enumerate() {
+        let part = Partition {
+            root,
+            key,
+            headers_json: &headers_json,
+            options,
+        };
+        for m in &members {
             let rows = rows_of(m)?;
             pending_rows += Streamed::ALL.iter().map(|s| s.rows(&rows)).sum::<usize>();
             pending.push((m.analysis.trajectory.header.run_id.as_str(), rows));
-            if pending_rows >= BATCH_ROWS || k + 1 == members.len() {
-                for (s, file) in Streamed::ALL.into_iter().zip(streams.iter_mut()) {
-                    let table = s.table(&pending, key.dim as i32)?;
-                    let Some(batch) = record_batch(s.name(), key, table, &headers_json)? else {
-                        continue;
-                    };
-                    if file.is_none() {
-                        *file = Some(create(root, s.name(), key, &batch, options)?);
-                    }
-                    if let Some(f) = file.as_mut() {
-                        f.write(&batch)?;
-                    }
-                }
+            if pending_rows >= BATCH_ROWS {
+                part.write_batch(&pending, &mut streams)?;
                 pending.clear();
                 pending_rows = 0;
             }
         }
+        part.write_batch(&pending, &mut streams)?;
         for (s, file) in Streamed::ALL.into_iter().zip(streams) {
             if let Some(f) = file {
                 files.insert(s.name(), f.finish()?);
@@ -186,6 +182,37 @@ pub fn write_archive(
         written.extend(TABLES.iter().filter_map(|name| files.remove(name)));
     }
     Ok(written)
+}
+
+/// Where a partition's streamed tables go.
+struct Partition<'a> {
+    root: &'a Path,
+    key: GroupKey,
+    headers_json: &'a str,
+    options: &'a ArchiveOptions,
+}
+
+impl Partition<'_> {
+    /// Writes `runs`' rows of each streamed table as one batch, opening the
+    /// table's file with its first rows.
+    fn write_batch(
+        &self,
+        runs: &[(&str, RecordingRows)],
+        files: &mut [Option<TableFile>; 3],
+    ) -> Result<(), ArchiveError> {
+        for (s, file) in Streamed::ALL.into_iter().zip(files.iter_mut()) {
+            let table = s.table(runs, self.key.dim as i32)?;
+            let Some(batch) = record_batch(s.name(), self.key, table, self.headers_json)? else {
+                continue;
+            };
+            let f = match file.take() {
+                Some(f) => f,
+                None => create(self.root, s.name(), self.key, &batch, self.options)?,
+            };
+            file.insert(f).write(&batch)?;
+        }
+        Ok(())
+    }
 }
 
 /// The file of table `name` in partition `key`, its directory created, for

@@ -80,15 +80,14 @@ impl Streamed {
     }
 }
 
-fn run_ids<'a, T>(
-    runs: &'a [(&str, RecordingRows)],
-    f: impl Fn(&'a RecordingRows) -> &'a [T],
+/// The run id of every row and the rows, from `(run id, rows)` parts.
+fn run_ids<'a, T: 'a>(
+    parts: impl IntoIterator<Item = (&'a str, &'a [T])>,
 ) -> (Vec<String>, Vec<&'a T>) {
     let mut ids = Vec::new();
     let mut rows = Vec::new();
-    for (id, r) in runs {
-        let v = f(r);
-        ids.extend(std::iter::repeat_n((*id).to_string(), v.len()));
+    for (id, v) in parts {
+        ids.extend(std::iter::repeat_n(id.to_string(), v.len()));
         rows.extend(v);
     }
     (ids, rows)
@@ -148,7 +147,7 @@ fn runs_table(members: &[&ArchiveInput<'_>]) -> Table {
 }
 
 fn steps_table(runs: &[(&str, RecordingRows)]) -> Table {
-    let (ids, steps) = run_ids(runs, |r| &r.steps);
+    let (ids, steps) = run_ids(runs.iter().map(|(id, r)| (*id, r.steps.as_slice())));
     let mut t = Table::default();
     t.str("run_id", ids);
     t.u64("step", steps.iter().map(|s| s.step).collect());
@@ -182,7 +181,7 @@ fn steps_table(runs: &[(&str, RecordingRows)]) -> Table {
 }
 
 fn states_table(runs: &[(&str, RecordingRows)], d: i32) -> Result<Table, ArchiveError> {
-    let (ids, states) = run_ids(runs, |r| &r.states);
+    let (ids, states) = run_ids(runs.iter().map(|(id, r)| (*id, r.states.as_slice())));
     let mut t = Table::default();
     t.str("run_id", ids);
     t.u64(
@@ -226,7 +225,7 @@ fn states_table(runs: &[(&str, RecordingRows)], d: i32) -> Result<Table, Archive
 }
 
 fn moduli_table(runs: &[(&str, RecordingRows)]) -> Table {
-    let (ids, rows) = run_ids(runs, |r| &r.moduli);
+    let (ids, rows) = run_ids(runs.iter().map(|(id, r)| (*id, r.moduli.as_slice())));
     let mut t = Table::default();
     t.str("run_id", ids);
     t.u64("state_index", rows.iter().map(|s| s.state_index).collect());
@@ -245,13 +244,12 @@ fn moduli_table(runs: &[(&str, RecordingRows)]) -> Table {
 }
 
 fn changes_table(members: &[&ArchiveInput<'_>]) -> Table {
-    let mut ids = Vec::new();
-    let mut rows = Vec::new();
-    for m in members {
-        let id = &m.analysis.trajectory.header.run_id;
-        ids.extend(std::iter::repeat_n(id.clone(), m.analysis.changes.len()));
-        rows.extend(m.analysis.changes.iter());
-    }
+    let (ids, rows) = run_ids(members.iter().map(|m| {
+        (
+            m.analysis.trajectory.header.run_id.as_str(),
+            m.analysis.changes.as_slice(),
+        )
+    }));
     let mut t = Table::default();
     t.str("run_id", ids);
     t.u64(
