@@ -66,7 +66,10 @@ pub fn mean_se(v: &[f64]) -> MeanSe {
 }
 
 /// The ensemble at one target pressure.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+/// Serialized flat: `target`, `trajectories` (those with a finite `G`),
+/// `g`, `g_se`, `g_f`, `g_f_se`, `g_r`, `g_r_se`, `excess`, `excess_se`,
+/// `frac_negative` (non-finite numbers as null).
+#[derive(Clone, Debug, PartialEq)]
 pub struct GridPoint {
     /// Target pressure.
     pub target: f64,
@@ -139,4 +142,24 @@ pub fn grid(decomposed: &[Vec<Decomposed>]) -> Vec<GridPoint> {
         .collect();
     out.sort_by(|a, b| a.target.total_cmp(&b.target));
     out
+}
+
+impl serde::Serialize for GridPoint {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct as _;
+        let mut m = s.serialize_struct("GridPoint", 11)?;
+        m.serialize_field("target", &self.target)?;
+        m.serialize_field("trajectories", &self.g.n)?;
+        for (name, se, v) in [
+            ("g", "g_se", &self.g),
+            ("g_f", "g_f_se", &self.g_f),
+            ("g_r", "g_r_se", &self.g_r),
+            ("excess", "excess_se", &self.excess),
+        ] {
+            m.serialize_field(name, &v.mean)?;
+            m.serialize_field(se, &v.se)?;
+        }
+        m.serialize_field("frac_negative", &self.frac_negative)?;
+        m.end()
+    }
 }

@@ -120,7 +120,7 @@ fn linear_lstsq(x: &DMatrix<f64>, y: &DVector<f64>) -> Option<LinearSolution> {
 /// weighted residuals `r_i = (G_i - A P_i^e + B P_i) / s_i`,
 /// `Cov(A, B) = s^2 (X^T X)^-1`, `s^2 = sum r_i^2 / (n - 2)`. With `n = 2` the
 /// fit interpolates and `sigma_a`, `sigma_b`, `cov_ab` are `f64::NAN`.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct FamilyFit {
     /// `A`, the coefficient of `P^e` (units of `G / P^e`).
     pub a: f64,
@@ -276,7 +276,7 @@ pub fn fit_family_weighted(
 /// `G_0 = A^(alpha-1) B^(2-alpha)`, so that with `x = P/P_0`
 /// `G/G_0 = x^e - x` (`e = (alpha-2)/(alpha-1)`): `P_0` is where the fitted
 /// `G` crosses zero and `G_0 = B P_0 = A P_0^e`.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Scales {
     /// `P_0 = (A/B)^(alpha-1)`.
     pub p0: f64,
@@ -328,7 +328,7 @@ pub fn collapsed(g: f64, p: f64, s: &Scales, alpha: f64) -> (f64, f64) {
 /// `NAN` when `n_points == 2`. Note `ln c` and `k` are correlated unless the
 /// `ln x_i` are centred on zero: choose the unit of `x` near the data's
 /// geometric mean if `sigma_prefactor` is to mean much.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct PowerLawFit {
     /// `c`.
     pub prefactor: f64,
@@ -412,7 +412,7 @@ pub fn fit_power_law(x: &[f64], y: &[f64]) -> Option<PowerLawFit> {
 /// `INFINITY` for a parameter the data do not determine (it has a component
 /// `>= 1e-3` along a direction of `J` with relative singular value `< 1e-10`,
 /// e.g. `P_c` and `p` when `a = b`).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct PNormFit {
     /// `G_c`, the value of both asymptotes at `P_c`.
     pub g_c: f64,

@@ -16,7 +16,10 @@ mod changes;
 mod decompose;
 mod ensemble;
 mod families;
+mod family_fit;
+pub mod figure;
 pub mod fit;
+mod group;
 mod trajectory;
 
 pub use changes::{
@@ -25,6 +28,10 @@ pub use changes::{
 pub use decompose::{Decomposed, decompose};
 pub use ensemble::{GridPoint, GroupKey, MeanSe, grid, mean_se, p_minus};
 pub use families::{Family, families};
+pub use family_fit::{FamilyColumns, FittedFamily, MIN_FIT_STATES, fit_families, onset_family};
+pub use group::{
+    EnsembleAnalysis, GroupAnalysis, SizeScaling, analyze_ensemble, analyze_group, group_runs,
+};
 pub use trajectory::{StatePoint, Trajectory};
 
 use crate::record::Message;
@@ -45,6 +52,8 @@ pub struct RunAnalysis {
     pub trajectory: Trajectory,
     /// Its families.
     pub families: Vec<Family>,
+    /// Its families' fits, one per family.
+    pub fits: Vec<FittedFamily>,
     /// Its classified changes.
     pub changes: Vec<ClassifiedChange>,
     /// `G = G_f + G_r` on every state.
@@ -57,12 +66,14 @@ pub struct RunAnalysis {
 pub fn analyze(messages: &[Message], include_point: bool) -> Result<RunAnalysis, AnalysisError> {
     let trajectory = Trajectory::from_messages(messages)?;
     let families = families(&trajectory);
+    let fits = fit_families(&trajectory, &families);
     let changes = changes(&trajectory);
     let decomposed = decompose(&trajectory, &changes, include_point);
     let p_minus = p_minus(&trajectory, &families);
     Ok(RunAnalysis {
         trajectory,
         families,
+        fits,
         changes,
         decomposed,
         p_minus,

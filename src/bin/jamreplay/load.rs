@@ -22,7 +22,7 @@ use jamrec::analysis::archive::{ArchiveError, ArchiveInput, RecordingRows};
 use jamrec::analysis::{RunAnalysis, analyze};
 use jamrec::record::read_recording;
 
-use crate::figures::{SnapshotChange, snapshot_change};
+use jamrec::analysis::figure::{SnapshotChange, snapshot_change};
 
 /// One analysed recording.
 pub struct Loaded {

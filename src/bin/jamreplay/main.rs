@@ -11,8 +11,8 @@
 //! Errors are one line.
 
 mod archive_cmd;
-mod figures;
 mod load;
+mod render;
 mod report;
 
 use std::path::PathBuf;

@@ -6,14 +6,11 @@
 //! and moduli of the ladder only), from the rows of a few recordings at a
 //! time ([`Streamed`]), so no partition is ever held in memory whole.
 
-use std::collections::BTreeMap;
-
 use super::ArchiveError;
 use super::table::Table;
 use super::{ArchiveInput, RecordingRows};
-use crate::fit::{fit_family, fit_pnorm, scales};
 use crate::msg;
-use crate::{ChangeKind, GroupKey, grid};
+use crate::{ChangeKind, FittedFamily, GroupKey, analyze_group};
 
 /// Every table's name, in the order its files are listed.
 pub(super) const TABLES: [&str; 7] = [
@@ -299,105 +296,61 @@ fn changes_table(members: &[&ArchiveInput<'_>]) -> Table {
 }
 
 fn families_table(members: &[&ArchiveInput<'_>]) -> Table {
+    let fits: Vec<(&str, &FittedFamily)> = members
+        .iter()
+        .flat_map(|m| {
+            let id = m.analysis.trajectory.header.run_id.as_str();
+            m.analysis.fits.iter().map(move |f| (id, f))
+        })
+        .collect();
+    let fin = |x: f64| x.is_finite().then_some(x);
+    let col = |get: &dyn Fn(&FittedFamily) -> Option<f64>| -> Vec<Option<f64>> {
+        fits.iter().map(|(_, f)| get(f).and_then(fin)).collect()
+    };
     let mut t = Table::default();
-    let mut ids = Vec::new();
-    let mut cols: BTreeMap<&str, Vec<Option<f64>>> = BTreeMap::new();
-    let mut number = Vec::new();
-    let mut nstates = Vec::new();
-    let mut excess = Vec::new();
-    for m in members {
-        let tr = &m.analysis.trajectory;
-        for f in &m.analysis.families {
-            ids.push(tr.header.run_id.clone());
-            number.push(f.number as u32);
-            nstates.push(f.len() as u32);
-            excess.push(f.excess_contacts);
-            let p: Vec<f64> = f.states.iter().map(|&k| tr.states[k].pressure).collect();
-            let g = fit_family(
-                &p,
-                &f.states.iter().map(|&k| tr.states[k].g).collect::<Vec<_>>(),
-                tr.alpha(),
-            );
-            let ga = fit_family(
-                &p,
-                &f.states
-                    .iter()
-                    .map(|&k| tr.states[k].g_affine)
-                    .collect::<Vec<_>>(),
-                tr.alpha(),
-            );
-            let gn = fit_family(
-                &p,
-                &f.states
-                    .iter()
-                    .map(|&k| tr.states[k].g_nonaffine)
-                    .collect::<Vec<_>>(),
-                tr.alpha(),
-            );
-            let sc = g.as_ref().and_then(|g| scales(g.a, g.b, tr.alpha()));
-            let fin = |x: f64| x.is_finite().then_some(x);
-            cols.entry("pressure_min")
-                .or_default()
-                .push(Some(f.pressure_min));
-            cols.entry("pressure_max")
-                .or_default()
-                .push(Some(f.pressure_max));
-            cols.entry("a")
-                .or_default()
-                .push(g.as_ref().and_then(|g| fin(g.a)));
-            cols.entry("b")
-                .or_default()
-                .push(g.as_ref().and_then(|g| fin(g.b)));
-            cols.entry("sigma_a")
-                .or_default()
-                .push(g.as_ref().and_then(|g| fin(g.sigma_a)));
-            cols.entry("sigma_b")
-                .or_default()
-                .push(g.as_ref().and_then(|g| fin(g.sigma_b)));
-            cols.entry("a_affine")
-                .or_default()
-                .push(ga.as_ref().and_then(|g| fin(g.a)));
-            cols.entry("b_affine")
-                .or_default()
-                .push(ga.as_ref().and_then(|g| fin(g.b)));
-            cols.entry("a_nonaffine")
-                .or_default()
-                .push(gn.as_ref().and_then(|g| fin(g.a)));
-            cols.entry("b_nonaffine")
-                .or_default()
-                .push(gn.as_ref().and_then(|g| fin(g.b)));
-            cols.entry("p0")
-                .or_default()
-                .push(sc.as_ref().and_then(|s| fin(s.p0)));
-            cols.entry("g0")
-                .or_default()
-                .push(sc.as_ref().and_then(|s| fin(s.g0)));
-        }
-    }
-    t.str("run_id", ids);
-    t.u32("family", number);
-    t.u32("states", nstates);
-    t.i32("excess_contacts", excess);
-    for (k, v) in cols {
-        t.opt_f64(k, v);
+    t.str(
+        "run_id",
+        fits.iter().map(|(id, _)| (*id).to_owned()).collect(),
+    );
+    t.u32(
+        "family",
+        fits.iter().map(|(_, f)| f.number as u32).collect(),
+    );
+    t.u32(
+        "states",
+        fits.iter().map(|(_, f)| f.states as u32).collect(),
+    );
+    t.i32(
+        "excess_contacts",
+        fits.iter().map(|(_, f)| f.excess_contacts).collect(),
+    );
+    // In name order, as the columns of this table always were.
+    let g = |f: &FittedFamily| f.g;
+    let columns: [(&str, &dyn Fn(&FittedFamily) -> Option<f64>); 12] = [
+        ("a", &|f| g(f).map(|x| x.a)),
+        ("a_affine", &|f| f.g_affine.map(|x| x.a)),
+        ("a_nonaffine", &|f| f.g_nonaffine.map(|x| x.a)),
+        ("b", &|f| g(f).map(|x| x.b)),
+        ("b_affine", &|f| f.g_affine.map(|x| x.b)),
+        ("b_nonaffine", &|f| f.g_nonaffine.map(|x| x.b)),
+        ("g0", &|f| f.g0),
+        ("p0", &|f| f.p0),
+        ("pressure_max", &|f| Some(f.pressure_max)),
+        ("pressure_min", &|f| Some(f.pressure_min)),
+        ("sigma_a", &|f| g(f).map(|x| x.sigma_a)),
+        ("sigma_b", &|f| g(f).map(|x| x.sigma_b)),
+    ];
+    for (name, get) in columns {
+        t.opt_f64(name, col(get));
     }
     t
 }
 
 fn fits_table(members: &[&ArchiveInput<'_>], key: GroupKey) -> Table {
-    let decomposed: Vec<_> = members
-        .iter()
-        .map(|m| m.analysis.decomposed.clone())
-        .collect();
-    let points = grid(&decomposed);
-    let (p, g): (Vec<f64>, Vec<f64>) = points
-        .iter()
-        .filter(|x| x.g.mean > 0.0 && x.g.n == members.len())
-        .map(|x| (x.target, x.g.mean))
-        .unzip();
+    let analyses: Vec<_> = members.iter().map(|m| m.analysis).collect();
+    let group = analyze_group(key, &analyses);
     let mut t = Table::default();
-    let _ = key;
-    if let Some(f) = fit_pnorm(&p, &g) {
+    if let Some(f) = group.pnorm {
         t.str("fit", vec!["pnorm_mean_g".into()]);
         t.f64("g_c", vec![f.g_c]);
         t.f64("p_c", vec![f.p_c]);

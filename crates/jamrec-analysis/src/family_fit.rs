@@ -1,0 +1,245 @@
+//! The fits of one trajectory's families (PHYSICS.md 6): `G`, `G_a` and
+//! `G_n` each fitted by `A P^e - B P` over the same states, and the scales
+//! `P_0`, `G_0` of the `G` fit. One rule for every view (tables, JSON,
+//! Parquet, figures): the states fitted are those with a finite `P > 0` and
+//! finite `G`, `G_a`, `G_n`, and a family is fitted only if it has at least
+//! [`MIN_FIT_STATES`] of them.
+
+use crate::fit::{FamilyFit, fit_family, scales};
+use crate::{Family, Trajectory};
+
+/// Fewest states of a family for its `A P^e - B P` fit: with 2 the fit
+/// interpolates (no residual, no uncertainty), so it says nothing about the
+/// model.
+pub const MIN_FIT_STATES: usize = 3;
+
+/// A family's fittable states as columns (finite `P > 0`, finite `G`,
+/// `G_a`, `G_n`), in ladder order.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FamilyColumns {
+    /// `P`.
+    pub pressure: Vec<f64>,
+    /// `G`.
+    pub g: Vec<f64>,
+    /// `G_a`.
+    pub g_affine: Vec<f64>,
+    /// `G_n`.
+    pub g_nonaffine: Vec<f64>,
+}
+
+impl FamilyColumns {
+    /// The fittable states of `f`, a family of `t`.
+    #[must_use]
+    pub fn of(t: &Trajectory, f: &Family) -> Self {
+        let mut c = Self::default();
+        for s in f.states.iter().filter_map(|&k| t.states.get(k)) {
+            if s.pressure.is_finite()
+                && s.pressure > 0.0
+                && s.g.is_finite()
+                && s.g_affine.is_finite()
+                && s.g_nonaffine.is_finite()
+            {
+                c.pressure.push(s.pressure);
+                c.g.push(s.g);
+                c.g_affine.push(s.g_affine);
+                c.g_nonaffine.push(s.g_nonaffine);
+            }
+        }
+        c
+    }
+
+    /// Number of states.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.pressure.len()
+    }
+
+    /// Whether no state can be fitted.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.pressure.is_empty()
+    }
+}
+
+/// One family with its fits.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct FittedFamily {
+    /// 1-based number along the trajectory (1 is the family at onset).
+    #[serde(rename = "family")]
+    pub number: usize,
+    /// Number of states.
+    pub states: usize,
+    /// Ladder index of its first state.
+    pub first_state: u64,
+    /// Lowest pressure of its states.
+    pub pressure_min: f64,
+    /// Highest pressure of its states.
+    pub pressure_max: f64,
+    /// `N_c`.
+    pub n_contacts: u32,
+    /// `N_c - N_c^0`.
+    pub excess_contacts: i32,
+    /// The states fitted (see the module).
+    #[serde(skip)]
+    pub columns: FamilyColumns,
+    /// Fit of `G`; `None` with fewer than [`MIN_FIT_STATES`] states or a
+    /// singular design.
+    pub g: Option<FamilyFit>,
+    /// Fit of `G_a` over the same states (`A = A_a - A_n`).
+    pub g_affine: Option<FamilyFit>,
+    /// Fit of `G_n` over the same states.
+    pub g_nonaffine: Option<FamilyFit>,
+    /// `P_0 = (A/B)^(alpha-1)` of the `G` fit (`None` unless `A, B > 0`).
+    pub p0: Option<f64>,
+    /// `G_0 = A^(alpha-1) B^(2-alpha)` of the `G` fit.
+    pub g0: Option<f64>,
+}
+
+impl FittedFamily {
+    /// Fits family `f` of trajectory `t`.
+    #[must_use]
+    pub fn of(t: &Trajectory, f: &Family) -> Self {
+        let columns = FamilyColumns::of(t, f);
+        let alpha = t.alpha();
+        let fit = |v: &[f64]| {
+            (columns.len() >= MIN_FIT_STATES)
+                .then(|| fit_family(&columns.pressure, v, alpha))
+                .flatten()
+        };
+        let g = fit(&columns.g);
+        let g_affine = fit(&columns.g_affine);
+        let g_nonaffine = fit(&columns.g_nonaffine);
+        let sc = g.as_ref().and_then(|g| scales(g.a, g.b, alpha));
+        Self {
+            number: f.number,
+            states: f.len(),
+            first_state: f
+                .states
+                .first()
+                .and_then(|&k| t.states.get(k))
+                .map_or(0, |s| s.index),
+            pressure_min: f.pressure_min,
+            pressure_max: f.pressure_max,
+            n_contacts: f.n_contacts,
+            excess_contacts: f.excess_contacts,
+            columns,
+            g,
+            g_affine,
+            g_nonaffine,
+            p0: sc.map(|s| s.p0),
+            g0: sc.map(|s| s.g0),
+        }
+    }
+
+    /// Isostatic (`N_c = N_c^0`).
+    #[must_use]
+    pub fn is_isostatic(&self) -> bool {
+        self.excess_contacts == 0
+    }
+}
+
+/// Every family of `t` fitted.
+#[must_use]
+pub fn fit_families(t: &Trajectory, families: &[Family]) -> Vec<FittedFamily> {
+    families.iter().map(|f| FittedFamily::of(t, f)).collect()
+}
+
+/// The isostatic onset family: the first family, if isostatic.
+#[must_use]
+pub fn onset_family(fits: &[FittedFamily]) -> Option<&FittedFamily> {
+    fits.first().filter(|f| f.is_isostatic())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::StatePoint;
+    use crate::msg;
+
+    fn state(index: u64, p: f64, g: f64, ga: f64, excess: i32) -> StatePoint {
+        StatePoint {
+            index,
+            target: p,
+            pressure: p,
+            phi: 0.85,
+            n_contacts: 30 + excess as u32,
+            excess_contacts: excess,
+            n_rattlers: 0,
+            network: vec![(0, excess as u32 + 1)],
+            g,
+            g_affine: ga,
+            g_nonaffine: ga - g,
+            bulk: 1.0,
+            window_missed: false,
+        }
+    }
+
+    fn trajectory(alpha: f64, states: Vec<StatePoint>) -> Trajectory {
+        Trajectory {
+            header: msg::RunHeader {
+                alpha,
+                dim: 2,
+                n: 16,
+                ..Default::default()
+            },
+            states,
+            changes: Vec::new(),
+            complete: true,
+        }
+    }
+
+    /// States exactly on `G = A P^e - B P` give back `A`, `B` and the
+    /// scales computed by hand; `G_a`, `G_n` fits add up to the `G` fit.
+    #[test]
+    fn exact_family_gives_its_coefficients_and_scales() {
+        let (alpha, a, b) = (2.5, 0.8, 3.0);
+        let e = (alpha - 2.0) / (alpha - 1.0);
+        let states: Vec<_> = (0u32..6)
+            .map(|k| {
+                let p = 1e-6 * 10f64.powf(f64::from(k) * 0.5);
+                let g = a * p.powf(e) - b * p;
+                state(u64::from(k), p, g, 2.0 * g + 0.1, 0)
+            })
+            .collect();
+        let t = trajectory(alpha, states);
+        let fams = crate::families(&t);
+        assert_eq!(fams.len(), 1);
+        let f = FittedFamily::of(&t, &fams[0]);
+        let g = f.g.expect("fitted");
+        assert!(
+            (g.a - a).abs() < 1e-9 * a && (g.b - b).abs() < 1e-7 * b,
+            "{g:?}"
+        );
+        let (ga, gn) = (f.g_affine.expect("G_a"), f.g_nonaffine.expect("G_n"));
+        assert!((ga.a - gn.a - g.a).abs() < 1e-9);
+        // P_0 = (A/B)^(alpha-1), G_0 = A^(alpha-1) B^(2-alpha), by hand.
+        let p0 = (a / b).powf(alpha - 1.0);
+        let g0 = a.powf(alpha - 1.0) * b.powf(2.0 - alpha);
+        assert!((f.p0.expect("P_0") / p0 - 1.0).abs() < 1e-7);
+        assert!((f.g0.expect("G_0") / g0 - 1.0).abs() < 1e-7);
+        assert_eq!((f.states, f.first_state, f.columns.len()), (6, 0, 6));
+        assert!(onset_family(std::slice::from_ref(&f)).is_some());
+    }
+
+    /// Two states are not fitted; a state with a NaN modulus is left out of
+    /// the fit (and counted in `states`, not in `columns`).
+    #[test]
+    fn short_families_and_nan_states_are_not_fitted() {
+        let t = trajectory(
+            2.0,
+            vec![
+                state(0, 1e-5, 0.2, 0.5, 0),
+                state(1, 1e-4, 0.19, 0.5, 0),
+                state(2, 1e-3, f64::NAN, 0.5, 0),
+                state(3, 2e-3, 0.3, 0.6, 1),
+            ],
+        );
+        let fams = crate::families(&t);
+        let fits = fit_families(&t, &fams);
+        assert_eq!(fits.len(), 2);
+        assert_eq!((fits[0].states, fits[0].columns.len()), (3, 2));
+        assert!(fits[0].g.is_none() && fits[0].p0.is_none());
+        assert_eq!(fits[1].first_state, 3);
+        assert!(onset_family(&fits[1..]).is_none());
+    }
+}
