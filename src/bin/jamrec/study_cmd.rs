@@ -339,10 +339,12 @@ pub fn run(args: StudyArgs) -> Result<(), Failure> {
             );
             bar.set_message(job.params.run_id());
             if let Err(e) = run_job(job, bar.clone()) {
+                // A panic elsewhere must not lose this failure: take the
+                // list even from a poisoned lock.
                 failures
                     .lock()
-                    .map(|mut f| f.push(format!("{}: {e:#}", job.params.run_id())))
-                    .ok();
+                    .unwrap_or_else(std::sync::PoisonError::into_inner)
+                    .push(format!("{}: {e:#}", job.params.run_id()));
             }
             bar.finish_and_clear();
             overall.inc(1);
@@ -359,7 +361,9 @@ pub fn run(args: StudyArgs) -> Result<(), Failure> {
         });
     });
     overall.finish_and_clear();
-    let failures = failures.into_inner().unwrap_or_default();
+    let failures = failures
+        .into_inner()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     let done = mine.iter().filter(|j| status(j) == Status::Done).count();
     crate::print_out(&format!(
         "study {}: {done} of {} trajectories complete in {}{}\n",

@@ -28,16 +28,17 @@ mod mcap_format;
 mod mcap_reader;
 mod mcap_scan;
 mod mcap_sink;
-mod message;
 #[cfg(test)]
-mod samples;
+pub(crate) mod samples;
 mod sink;
 
+/// The recorded message, defined in [`crate::msg`]; here too because every
+/// sink and reader takes it.
+pub use crate::msg::{Message, TOPICS};
 pub use error::RecordError;
 pub use jsonl::{JsonlSink, read_jsonl};
 pub use mcap_reader::{
     ReadFilter, Recording, read_recording, read_recording_bytes, read_recording_filtered,
 };
 pub use mcap_sink::{McapOptions, McapSink};
-pub use message::{Message, TOPICS};
 pub use sink::{FanOut, MemorySink, NullSink, Sink};

@@ -20,7 +20,8 @@ use serde::ser::SerializeStruct as _;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use serde_json::Value;
 
-use super::RecordError;
+use crate::record::RecordError;
+
 use crate::msg::{
     CompressionStep, ContactChange, DisplacementField, Moduli, PackingState, RunEnd, RunHeader,
 };
@@ -189,9 +190,9 @@ impl<'de> Deserialize<'de> for Message {
 
 #[cfg(test)]
 mod tests {
-    use super::super::samples;
     use super::*;
     use crate::msg::PackingState;
+    use crate::record::samples;
 
     #[test]
     fn topics_and_type_names_match_the_table_and_the_schema() {

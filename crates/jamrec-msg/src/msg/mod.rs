@@ -1,4 +1,11 @@
-//! Message types generated at build time from `schemas/jamrec/v1/*.proto`.
+//! The messages: the types generated at build time from
+//! `schemas/jamrec/v1/*.proto` and [`Message`], one recorded message of any
+//! of them tagged with its topic (the one module about messages; `record`
+//! writes and reads them).
+
+mod message;
+
+pub use message::{Message, TOPICS};
 
 /// Major version of the recording format; readers refuse other majors.
 pub const FORMAT_MAJOR: u32 = 1;
