@@ -335,26 +335,19 @@ fn draw_panel<DB: DrawingBackend>(cell: &DrawingArea<DB, Shift>, p: &Panel) -> a
             filled: true,
             stroke_width: 1,
         };
-        let rects: Vec<_> = h
-            .bars
-            .iter()
-            .filter_map(|&(lo, hi, c)| {
-                Some(Rectangle::new(
-                    [(p.x.fwd(lo)?, 0.0), (p.x.fwd(hi)?, c)],
-                    style,
-                ))
-            })
-            .collect();
-        let outline: Vec<_> = h
-            .bars
-            .iter()
-            .filter_map(|&(lo, hi, c)| {
-                Some(Rectangle::new(
-                    [(p.x.fwd(lo)?, 0.0), (p.x.fwd(hi)?, c)],
-                    rgb(h.color).stroke_width(1),
-                ))
-            })
-            .collect();
+        let bars = |style: ShapeStyle| -> Vec<_> {
+            h.bars
+                .iter()
+                .filter_map(|&(lo, hi, c)| {
+                    Some(Rectangle::new(
+                        [(p.x.fwd(lo)?, 0.0), (p.x.fwd(hi)?, c)],
+                        style,
+                    ))
+                })
+                .collect()
+        };
+        let rects = bars(style);
+        let outline = bars(rgb(h.color).stroke_width(1));
         chart.draw_series(outline).map_err(draw_err)?;
         let anno = chart.draw_series(rects).map_err(draw_err)?;
         if let Some(l) = &h.label {
@@ -418,15 +411,7 @@ fn draw_panel<DB: DrawingBackend>(cell: &DrawingArea<DB, Shift>, p: &Panel) -> a
                 chart.draw_series(edges).map_err(draw_err)?;
             }
             Shape::Segment { a, b, color, width } => {
-                let color = rgb(color);
-                if let Some((a, b)) = clip.segment(a, b) {
-                    chart
-                        .draw_series(std::iter::once(PathElement::new(
-                            vec![a, b],
-                            color.stroke_width(width),
-                        )))
-                        .map_err(draw_err)?;
-                }
+                draw_clipped(&mut chart, &clip, &[(a, b)], rgb(color).stroke_width(width))?;
             }
             Shape::Arrow {
                 from,
@@ -448,16 +433,8 @@ fn draw_panel<DB: DrawingBackend>(cell: &DrawingArea<DB, Shift>, p: &Panel) -> a
                         to.1 - head * (uy * 0.87 + sgn * ux * 0.5),
                     )
                 };
-                for (a, b) in [(from, to), (side(1.0), to), (side(-1.0), to)] {
-                    if let Some((a, b)) = clip.segment(a, b) {
-                        chart
-                            .draw_series(std::iter::once(PathElement::new(
-                                vec![a, b],
-                                color.stroke_width(width),
-                            )))
-                            .map_err(draw_err)?;
-                    }
-                }
+                let lines = [(from, to), (side(1.0), to), (side(-1.0), to)];
+                draw_clipped(&mut chart, &clip, &lines, color.stroke_width(width))?;
             }
             Shape::Outline { lo, hi } => {
                 let pts = vec![lo, (hi.0, lo.1), hi, (lo.0, hi.1), lo];
@@ -610,6 +587,21 @@ impl Ranged for TickedAxis {
 
 /// The chart type of a panel.
 type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<TickedAxis, TickedAxis>>;
+
+/// Draws the parts of `lines` inside `clip`.
+fn draw_clipped<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    clip: &Clip,
+    lines: &[(Pt, Pt)],
+    style: ShapeStyle,
+) -> anyhow::Result<()> {
+    let parts = lines
+        .iter()
+        .filter_map(|&(a, b)| clip.segment(a, b))
+        .map(|(a, b)| PathElement::new(vec![a, b], style));
+    chart.draw_series(parts).map_err(draw_err)?;
+    Ok(())
+}
 
 /// Draws the markers of a series; returns its annotation handle.
 fn draw_markers<'a, 'c, DB: DrawingBackend + 'a>(

@@ -7,6 +7,13 @@ use super::*;
 use crate::fit::{Scales, collapsed};
 use crate::{FittedFamily, MIN_FIT_STATES, onset_family};
 
+/// One family's states: a thin line with small disks.
+const FAMILY_LINE: Style = Style::LinePoints {
+    width: 1,
+    marker: Marker::Circle,
+    size: 3,
+};
+
 /// The isostatic onset family of a run, if it has at least 2 states to draw.
 fn iso_family<'a>(r: &FigureRun<'a>) -> Option<&'a FittedFamily> {
     onset_family(&r.analysis.fits).filter(|f| f.columns.len() >= 2)
@@ -35,15 +42,7 @@ pub(super) fn g_vs_p_isostatic(ctx: &FigureInputs<'_>) -> Option<Spec> {
                     .copied()
                     .zip(iso.columns.g.iter().copied())
                     .collect();
-                let mut s = Series::new(
-                    color,
-                    Style::LinePoints {
-                        width: 1,
-                        marker: Marker::Circle,
-                        size: 3,
-                    },
-                    pts,
-                );
+                let mut s = Series::new(color, FAMILY_LINE, pts);
                 if !labelled {
                     s.label = Some(format!("{} (data)", ctx.label(key)));
                     labelled = true;
@@ -231,15 +230,7 @@ pub(super) fn collapse(ctx: &FigureInputs<'_>) -> Option<Spec> {
                     }
                     n_fam += 1;
                     xs.extend(pts.iter().map(|p| p.0));
-                    let mut s = Series::new(
-                        color,
-                        Style::LinePoints {
-                            width: 1,
-                            marker: Marker::Circle,
-                            size: 3,
-                        },
-                        pts,
-                    );
+                    let mut s = Series::new(color, FAMILY_LINE, pts);
                     if !labelled {
                         s.label = Some(ctx.label(key));
                         labelled = true;
