@@ -1,5 +1,7 @@
-//! Command-line parsing shared by the binaries: clap's usage errors as one
-//! line (the project's error convention) with exit code 2.
+//! What both binaries share at the command-line edge: the exit codes, the
+//! one failure type that carries one ([`Failure`]), clap's usage errors as
+//! one line (the project's error convention) with exit code 2, and writing
+//! to stdout.
 
 use std::process::ExitCode;
 
@@ -16,6 +18,66 @@ pub mod exit {
     /// produced its output but used some recordings up to their damage or
     /// skipped them.
     pub const DAMAGED: u8 = 3;
+}
+
+/// An error with the exit code it maps to; [`Failure::exit`] reports it
+/// (`error: <the error and its causes, on one line>` on stderr) once, at
+/// the top of `main`.
+#[derive(Debug)]
+pub struct Failure {
+    code: u8,
+    error: anyhow::Error,
+}
+
+impl Failure {
+    /// Bad input: exit code 2 ([`exit::BAD_INPUT`]).
+    pub fn input(error: impl Into<anyhow::Error>) -> Self {
+        Self {
+            code: exit::BAD_INPUT,
+            error: error.into(),
+        }
+    }
+
+    /// A damaged recording, reported: exit code 3 ([`exit::DAMAGED`]).
+    pub fn damaged(error: impl Into<anyhow::Error>) -> Self {
+        Self {
+            code: exit::DAMAGED,
+            error: error.into(),
+        }
+    }
+
+    /// A failed command: exit code 1 ([`exit::FAILED`]).
+    pub fn run(error: impl Into<anyhow::Error>) -> Self {
+        Self {
+            code: exit::FAILED,
+            error: error.into(),
+        }
+    }
+
+    /// The exit code.
+    #[must_use]
+    pub fn code(&self) -> u8 {
+        self.code
+    }
+
+    /// Prints the error and returns its exit code.
+    #[must_use]
+    pub fn exit(self) -> ExitCode {
+        eprintln!("error: {:#}", self.error);
+        ExitCode::from(self.code)
+    }
+}
+
+/// Writes `text` to stdout; a closed pipe (`| head`) is not an error.
+pub fn print_out(text: &str) -> Result<(), Failure> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(Failure::run(
+            anyhow::Error::new(e).context("cannot write the output"),
+        )),
+        _ => Ok(()),
+    }
 }
 
 /// Parses the command line into `T`. `--help` and `--version` print and exit

@@ -47,49 +47,10 @@ enum Command {
     Study(study_cmd::StudyArgs),
 }
 
-/// An error with the exit code it maps to.
-#[derive(Debug)]
-pub struct Failure {
-    code: u8,
-    error: anyhow::Error,
-}
-
-impl Failure {
-    /// Bad input: exit code 2.
-    pub fn input(error: impl Into<anyhow::Error>) -> Self {
-        Self {
-            code: exit::BAD_INPUT,
-            error: error.into(),
-        }
-    }
-    /// A damaged recording, reported: exit code 3.
-    pub fn damaged(error: impl Into<anyhow::Error>) -> Self {
-        Self {
-            code: exit::DAMAGED,
-            error: error.into(),
-        }
-    }
-    /// A failed run: exit code 1.
-    pub fn run(error: impl Into<anyhow::Error>) -> Self {
-        Self {
-            code: exit::FAILED,
-            error: error.into(),
-        }
-    }
-}
+pub use jamrec::usage::{Failure, print_out};
 
 fn parse() -> Result<Cli, ExitCode> {
     jamrec::usage::parse_or_exit::<Cli>()
-}
-
-/// Writes `text` to stdout; a closed pipe (`| head`) is not an error.
-pub fn print_out(text: &str) -> Result<(), Failure> {
-    use std::io::Write;
-    let mut out = std::io::stdout().lock();
-    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
-        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(Failure::run(e)),
-        _ => Ok(()),
-    }
 }
 
 fn main() -> ExitCode {
@@ -117,9 +78,6 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
-        Err(f) => {
-            eprintln!("error: {:#}", f.error);
-            ExitCode::from(f.code)
-        }
+        Err(f) => f.exit(),
     }
 }

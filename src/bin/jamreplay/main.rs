@@ -19,7 +19,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
-use jamrec::usage::exit;
+use jamrec::usage::{Failure, exit, print_out};
 
 /// Rebuild families, point/jump changes, G = G_f + G_r, fits and ensemble
 /// statistics from jamrec recordings.
@@ -97,6 +97,14 @@ fn main() -> ExitCode {
         Ok(c) => c,
         Err(code) => return code,
     };
+    match run(&cli) {
+        Ok(code) => code,
+        Err(f) => f.exit(),
+    }
+}
+
+/// The command; `Ok` carries 0 or [`exit::DAMAGED`].
+fn run(cli: &Cli) -> Result<ExitCode, Failure> {
     let (table, which) = match &cli.command {
         Command::Archive(a) => return write_dir(&cli.command, &a.output),
         Command::Report(o) => return write_dir(&cli.command, o),
@@ -107,29 +115,11 @@ fn main() -> ExitCode {
         Command::Ensemble(c) => (c, report::TableKind::Ensemble),
     };
     let common = &table.common;
-    let runs = match load::load(&common.runs, !common.exclude_point, common.strict) {
-        Ok(r) => r,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            return ExitCode::from(exit::BAD_INPUT);
-        }
-    };
-    let text = match report::render(which, &runs, table.json) {
-        Ok(t) => t,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            return ExitCode::from(exit::FAILED);
-        }
-    };
-    use std::io::Write;
-    let mut out = std::io::stdout().lock();
-    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
-        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
-            eprintln!("error: cannot write the output: {e}");
-            ExitCode::from(exit::FAILED)
-        }
-        _ => done(&runs),
-    }
+    let runs =
+        load::load(&common.runs, !common.exclude_point, common.strict).map_err(Failure::input)?;
+    let text = report::render(which, &runs, table.json).map_err(Failure::run)?;
+    print_out(&text)?;
+    Ok(done(&runs))
 }
 
 /// 0, or 3 when some recordings were damaged or skipped.
@@ -142,42 +132,27 @@ fn done(runs: &load::Inputs) -> ExitCode {
 }
 
 /// `archive` and `report`.
-fn write_dir(command: &Command, o: &Output) -> ExitCode {
+fn write_dir(command: &Command, o: &Output) -> Result<ExitCode, Failure> {
     if o.out.exists()
         && !o.force
         && std::fs::read_dir(&o.out)
             .map(|mut d| d.next().is_some())
             .unwrap_or(true)
     {
-        eprintln!(
-            "error: {} exists and is not empty (use --force)",
+        return Err(Failure::input(anyhow::anyhow!(
+            "{} exists and is not empty (use --force)",
             o.out.display()
-        );
-        return ExitCode::from(exit::BAD_INPUT);
+        )));
     }
-    let runs = match load::load(&o.common.runs, !o.common.exclude_point, o.common.strict) {
-        Ok(r) => r,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            return ExitCode::from(exit::BAD_INPUT);
-        }
-    };
-    if let Err(e) = std::fs::create_dir_all(&o.out) {
-        eprintln!("error: cannot create {}: {e}", o.out.display());
-        return ExitCode::from(exit::FAILED);
-    }
-    let result = match command {
+    let runs = load::load(&o.common.runs, !o.common.exclude_point, o.common.strict)
+        .map_err(Failure::input)?;
+    std::fs::create_dir_all(&o.out)
+        .map_err(|e| Failure::run(anyhow::anyhow!("cannot create {}: {e}", o.out.display())))?;
+    let text = match command {
         Command::Archive(a) => archive_cmd::archive(&runs.runs, a),
         _ => report::write_report(&runs, &o.out),
-    };
-    match result {
-        Ok(text) => {
-            print!("{text}");
-            done(&runs)
-        }
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            ExitCode::from(exit::FAILED)
-        }
     }
+    .map_err(Failure::run)?;
+    print_out(&text)?;
+    Ok(done(&runs))
 }
