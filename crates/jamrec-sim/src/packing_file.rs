@@ -62,8 +62,83 @@ pub enum PackingFileError {
     Invalid {
         /// The file.
         path: PathBuf,
-        /// What is wrong, e.g. `position 3 has 2 components, expected 3`.
-        reason: String,
+        /// What is wrong.
+        reason: InvalidPacking,
+    },
+}
+
+/// What makes a parsed packing file describe no valid packing (see
+/// [`PackingFile::validate`]). Each message is one lower-case line.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum InvalidPacking {
+    /// The dimension is neither 2 nor 3.
+    #[error("dim must be 2 or 3, got {dim}")]
+    Dim {
+        /// The dimension given.
+        dim: usize,
+    },
+    /// The exponent is not a finite number >= 2.
+    #[error("alpha must be a finite number >= 2, got {alpha}")]
+    Alpha {
+        /// The exponent given.
+        alpha: f64,
+    },
+    /// The strain is not finite.
+    #[error("strain must be finite, got {strain}")]
+    Strain {
+        /// The strain given.
+        strain: f64,
+    },
+    /// Not one diameter per position.
+    #[error("{diameters} diameters but {positions} positions: need one diameter per particle")]
+    DiameterCount {
+        /// Number of diameters.
+        diameters: usize,
+        /// Number of positions.
+        positions: usize,
+    },
+    /// Fewer than 2 particles.
+    #[error("need at least 2 particles, got {particles}")]
+    TooFewParticles {
+        /// Number of particles.
+        particles: usize,
+    },
+    /// A diameter is not positive and finite.
+    #[error("diameter {index} must be positive and finite, got {value}")]
+    Diameter {
+        /// The particle.
+        index: usize,
+        /// Its diameter.
+        value: f64,
+    },
+    /// A position has another number of components than `dim`.
+    #[error("position {index} has {components} components, expected {dim}")]
+    Components {
+        /// The particle.
+        index: usize,
+        /// Components found.
+        components: usize,
+        /// The file's dimension.
+        dim: usize,
+    },
+    /// A position has a non-finite component.
+    #[error("position {index} has a non-finite component {value}")]
+    NonFinitePosition {
+        /// The particle.
+        index: usize,
+        /// The component.
+        value: f64,
+    },
+    /// The box is not finite or not larger than twice the largest diameter.
+    #[error(
+        "box_length must be finite and larger than twice the largest diameter ({largest}), got {box_length}"
+    )]
+    BoxLength {
+        /// The box side given.
+        box_length: f64,
+        /// The largest diameter.
+        largest: f64,
     },
 }
 
@@ -117,58 +192,55 @@ impl PackingFile {
     /// twice the largest diameter (so every interacting pair has a unique
     /// minimum image); `alpha` finite and `>= 2`; `strain` finite. Returns
     /// the first problem found, in lower case.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidPacking> {
         if self.dim != 2 && self.dim != 3 {
-            return Err(format!("dim must be 2 or 3, got {}", self.dim));
+            return Err(InvalidPacking::Dim { dim: self.dim });
         }
         if !(self.alpha.is_finite() && self.alpha >= 2.0) {
-            return Err(format!(
-                "alpha must be a finite number >= 2, got {}",
-                self.alpha
-            ));
+            return Err(InvalidPacking::Alpha { alpha: self.alpha });
         }
         if !self.strain.is_finite() {
-            return Err(format!("strain must be finite, got {}", self.strain));
+            return Err(InvalidPacking::Strain {
+                strain: self.strain,
+            });
         }
         if self.diameters.len() != self.positions.len() {
-            return Err(format!(
-                "{} diameters but {} positions: need one diameter per particle",
-                self.diameters.len(),
-                self.positions.len()
-            ));
+            return Err(InvalidPacking::DiameterCount {
+                diameters: self.diameters.len(),
+                positions: self.positions.len(),
+            });
         }
         if self.positions.len() < 2 {
-            return Err(format!(
-                "need at least 2 particles, got {}",
-                self.positions.len()
-            ));
+            return Err(InvalidPacking::TooFewParticles {
+                particles: self.positions.len(),
+            });
         }
-        if let Some((i, s)) = self
+        if let Some((index, &value)) = self
             .diameters
             .iter()
             .enumerate()
             .find(|(_, s)| !(s.is_finite() && **s > 0.0))
         {
-            return Err(format!("diameter {i} must be positive and finite, got {s}"));
+            return Err(InvalidPacking::Diameter { index, value });
         }
-        for (i, x) in self.positions.iter().enumerate() {
+        for (index, x) in self.positions.iter().enumerate() {
             if x.len() != self.dim {
-                return Err(format!(
-                    "position {i} has {} components, expected {}",
-                    x.len(),
-                    self.dim
-                ));
+                return Err(InvalidPacking::Components {
+                    index,
+                    components: x.len(),
+                    dim: self.dim,
+                });
             }
-            if let Some(v) = x.iter().find(|v| !v.is_finite()) {
-                return Err(format!("position {i} has a non-finite component {v}"));
+            if let Some(&value) = x.iter().find(|v| !v.is_finite()) {
+                return Err(InvalidPacking::NonFinitePosition { index, value });
             }
         }
         let largest = self.diameters.iter().copied().fold(0.0, f64::max);
         if !(self.box_length.is_finite() && self.box_length > 2.0 * largest) {
-            return Err(format!(
-                "box_length must be finite and larger than twice the largest diameter ({largest}), got {}",
-                self.box_length
-            ));
+            return Err(InvalidPacking::BoxLength {
+                box_length: self.box_length,
+                largest,
+            });
         }
         Ok(())
     }

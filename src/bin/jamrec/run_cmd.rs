@@ -4,8 +4,8 @@ use std::path::PathBuf;
 
 use clap::Args;
 use jamrec::protocol::{
-    ProtocolError, ProtocolMode, RunParams, params_from_header, resume_point, resume_trajectory,
-    run_trajectory,
+    ProtocolError, ProtocolMode, ResumeError, RunParams, params_from_header, resume_point,
+    resume_trajectory, run_trajectory,
 };
 use jamrec::record::{
     FanOut, JsonlSink, McapOptions, McapSink, Message, RerunSink, RerunTargets, Sink,
@@ -93,8 +93,8 @@ fn plan(args: RunArgs) -> Result<RunPlan, Failure> {
                 None
             }
         });
-        let header = header
-            .ok_or_else(|| Failure::input(anyhow::anyhow!("the recording has no run header")))?;
+        let header =
+            header.ok_or_else(|| Failure::input(ProtocolError::from(ResumeError::NoHeader)))?;
         params = params_from_header(header).map_err(Failure::input)?;
     }
     if resume.is_none() {

@@ -79,9 +79,7 @@ fn partial(job: &Job) -> PathBuf {
 
 fn shard_from(args: &StudyArgs) -> Result<Option<Shard>, Failure> {
     if let Some(s) = &args.shard {
-        return Shard::parse(s)
-            .map(Some)
-            .map_err(|e| Failure::input(anyhow::anyhow!(e)));
+        return Shard::parse(s).map(Some).map_err(Failure::input);
     }
     let var = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<usize>().ok());
     match (var("SLURM_ARRAY_TASK_ID"), var("SLURM_ARRAY_TASK_COUNT")) {
@@ -89,7 +87,7 @@ fn shard_from(args: &StudyArgs) -> Result<Option<Shard>, Failure> {
             let k = id.saturating_sub(var("SLURM_ARRAY_TASK_MIN").unwrap_or(0));
             Shard::parse(&format!("{k}/{count}"))
                 .map(Some)
-                .map_err(|e| Failure::input(anyhow::anyhow!("from SLURM_ARRAY_*: {e}")))
+                .map_err(|e| Failure::input(anyhow::Error::new(e).context("from SLURM_ARRAY_*")))
         }
         _ => Ok(None),
     }
@@ -264,9 +262,7 @@ fn write_manifest(out: &Path, jobs: &[Job]) -> std::io::Result<()> {
 
 pub fn run(args: StudyArgs) -> Result<(), Failure> {
     let (spec, out) = StudySpec::load(&args.study).map_err(Failure::input)?;
-    let jobs = spec
-        .jobs(&out)
-        .map_err(|e| Failure::input(anyhow::anyhow!(e)))?;
+    let jobs = spec.jobs(&out).map_err(Failure::input)?;
     let shard = shard_from(&args)?;
     if args.plan {
         return crate::print_out(&plan(&jobs, shard));

@@ -113,7 +113,7 @@ pub enum RecordError {
         /// The file.
         path: PathBuf,
         /// What does not match.
-        reason: String,
+        reason: SchemaMismatch,
     },
     /// The recording's format major version is not this reader's.
     #[error("{} has recording format {found_major}.{found_minor}; this jamrec reads format {supported_major}.x", path.display())]
@@ -132,6 +132,30 @@ pub enum RecordError {
     Rerun {
         /// What failed.
         reason: String,
+    },
+}
+
+/// How an MCAP file's channel is not one of jamrec's.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SchemaMismatch {
+    /// The channel's topic is not one of [`TOPICS`](super::TOPICS).
+    #[error("unknown topic {topic:?}")]
+    UnknownTopic {
+        /// The topic as found.
+        topic: String,
+    },
+    /// A jamrec topic with another schema or message encoding.
+    #[error("topic {topic} has schema {schema:?} ({encoding}), expected {expected}")]
+    Schema {
+        /// The topic.
+        topic: String,
+        /// The schema name found.
+        schema: String,
+        /// The message encoding found.
+        encoding: String,
+        /// The schema name the topic carries.
+        expected: &'static str,
     },
 }
 

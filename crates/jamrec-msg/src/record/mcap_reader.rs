@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 use super::damage::Damage;
 use super::mcap_format::MAGIC;
 use super::mcap_scan::{ChannelInfo, Event, scan};
-use super::{Message, RecordError, TOPICS};
+use super::{Message, RecordError, SchemaMismatch, TOPICS};
 use crate::msg::{FORMAT_MAJOR, FORMAT_MINOR};
 
 /// Which messages to return.
@@ -273,14 +273,18 @@ impl Reader<'_> {
             path: self.path.to_owned(),
             reason,
         };
-        let Some((_, expected)) = TOPICS.iter().find(|(t, _)| *t == topic) else {
-            return Err(wrong(format!("unknown topic {topic:?}")));
+        let Some(&(_, expected)) = TOPICS.iter().find(|(t, _)| *t == topic) else {
+            return Err(wrong(SchemaMismatch::UnknownTopic {
+                topic: topic.into(),
+            }));
         };
-        if channel.schema_name != *expected || channel.message_encoding != "protobuf" {
-            return Err(wrong(format!(
-                "topic {topic} has schema {:?} ({}), expected {expected}",
-                channel.schema_name, channel.message_encoding
-            )));
+        if channel.schema_name != expected || channel.message_encoding != "protobuf" {
+            return Err(wrong(SchemaMismatch::Schema {
+                topic: topic.into(),
+                schema: channel.schema_name.clone(),
+                encoding: channel.message_encoding.clone(),
+                expected,
+            }));
         }
         let next = self.next_sequence.entry(channel_id).or_insert(0);
         if sequence != *next {

@@ -35,7 +35,7 @@ mod sink;
 /// The recorded message, defined in [`crate::msg`]; here too because every
 /// sink and reader takes it.
 pub use crate::msg::{Message, TOPICS};
-pub use error::RecordError;
+pub use error::{RecordError, SchemaMismatch};
 pub use jsonl::{JsonlSink, read_jsonl};
 pub use mcap_reader::{
     ReadFilter, Recording, read_recording, read_recording_bytes, read_recording_filtered,

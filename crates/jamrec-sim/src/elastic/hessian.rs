@@ -7,9 +7,11 @@
 //! ([`super::analytic_moduli`]), Newton's method ([`super::newton`]) and the
 //! tangent of a family ([`super::tangent`]).
 
+use faer::linalg::cholesky::llt::factor::LltError as DenseLltError;
 use faer::linalg::solvers::Solve;
+use faer::sparse::linalg::LltError;
 use faer::sparse::linalg::solvers::Llt;
-use faer::sparse::{SparseColMat, Triplet};
+use faer::sparse::{CreationError, FaerError, SparseColMat, Triplet};
 use faer::{Mat, Side};
 
 use super::Backbone;
@@ -86,10 +88,31 @@ pub enum HessianError {
     NoBackbone,
     /// Assembly failed (cannot happen for valid indices; reported, not hidden).
     #[error("sparse assembly failed: {0}")]
-    Assembly(String),
+    Assembly(CreationError),
     /// Cholesky met a non-positive pivot: a saddle or an extra zero mode.
-    #[error("the pinned backbone Hessian is not positive definite ({0})")]
-    NotPositiveDefinite(String),
+    #[error(
+        "the pinned backbone Hessian is not positive definite (non-positive pivot at unknown {pivot})"
+    )]
+    NotPositiveDefinite {
+        /// Index of the unknown (in the factorization's ordering) whose
+        /// pivot was not positive.
+        pivot: usize,
+    },
+    /// The sparse Cholesky factorization could not run (index overflow or
+    /// out of memory).
+    #[error("the sparse cholesky factorization failed: {0}")]
+    Factorization(FaerError),
+}
+
+impl From<LltError> for HessianError {
+    fn from(e: LltError) -> Self {
+        match e {
+            LltError::Numeric(DenseLltError::NonPositivePivot { index }) => {
+                Self::NotPositiveDefinite { pivot: index }
+            }
+            LltError::Generic(e) => Self::Factorization(e),
+        }
+    }
 }
 
 /// The Cholesky factor of a pinned backbone Hessian.
@@ -106,10 +129,8 @@ impl<const D: usize> PinnedFactor<D> {
         let dim = D * index.m;
         let (lower, _) = triplets(bb, &index.index);
         let a = SparseColMat::<usize, f64>::try_new_from_triplets(dim, dim, &lower)
-            .map_err(|e| HessianError::Assembly(format!("{e:?}")))?;
-        let llt = a
-            .sp_cholesky(Side::Lower)
-            .map_err(|e| HessianError::NotPositiveDefinite(format!("{e:?}")))?;
+            .map_err(HessianError::Assembly)?;
+        let llt = a.sp_cholesky(Side::Lower)?;
         Ok(Self { index, llt })
     }
 

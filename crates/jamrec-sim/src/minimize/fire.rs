@@ -97,9 +97,40 @@ impl Default for FireParams {
     }
 }
 
+/// Why a [`FireParams`] is unusable.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum FireParamsError {
+    /// A setting that must be positive and finite is not.
+    #[error("fire.{name} must be a positive finite number, got {value}")]
+    NotPositive {
+        /// The setting's field name.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// The time steps are out of order.
+    #[error("fire time steps must satisfy dt_min <= dt_start <= dt_max")]
+    TimeStepOrder {
+        /// `dt_min`.
+        dt_min: f64,
+        /// `dt_start`.
+        dt_start: f64,
+        /// `dt_max`.
+        dt_max: f64,
+    },
+    /// A growth factor is not above 1 or a decay factor not below 1.
+    #[error("fire needs f_inc > 1 and f_dec, f_alpha, alpha_start < 1")]
+    Factors,
+    /// `max_iterations` is 0.
+    #[error("fire.max_iterations must be at least 1")]
+    NoIterations,
+}
+
 impl FireParams {
-    /// Checks that every setting is finite and in range; names the offender.
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks that every setting is finite and in range; the error names the
+    /// offender.
+    pub fn validate(&self) -> Result<(), FireParamsError> {
         let pos = [
             ("dt_start", self.dt_start),
             ("dt_max", self.dt_max),
@@ -115,22 +146,24 @@ impl FireParams {
             ),
             ("floor_factor", self.floor_factor),
         ];
-        for (name, v) in pos {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!(
-                    "fire.{name} must be a positive finite number, got {v}"
-                ));
+        for (name, value) in pos {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(FireParamsError::NotPositive { name, value });
             }
         }
         if self.dt_min > self.dt_start || self.dt_start > self.dt_max {
-            return Err("fire time steps must satisfy dt_min <= dt_start <= dt_max".into());
+            return Err(FireParamsError::TimeStepOrder {
+                dt_min: self.dt_min,
+                dt_start: self.dt_start,
+                dt_max: self.dt_max,
+            });
         }
         if self.f_inc <= 1.0 || self.f_dec >= 1.0 || self.f_alpha >= 1.0 || self.alpha_start >= 1.0
         {
-            return Err("fire needs f_inc > 1 and f_dec, f_alpha, alpha_start < 1".into());
+            return Err(FireParamsError::Factors);
         }
         if self.max_iterations == 0 {
-            return Err("fire.max_iterations must be at least 1".into());
+            return Err(FireParamsError::NoIterations);
         }
         Ok(())
     }
@@ -362,7 +395,7 @@ mod tests {
                 ..FireParams::default()
             }
             .validate()
-            .is_err()
+                == Err(FireParamsError::Factors)
         );
     }
 }

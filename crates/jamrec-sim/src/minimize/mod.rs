@@ -4,5 +4,6 @@
 mod fire;
 
 pub use fire::{
-    FireParams, FireReport, HANDOFF_CHECK_EVERY, MinimizerStatus, minimize, minimize_to_handoff,
+    FireParams, FireParamsError, FireReport, HANDOFF_CHECK_EVERY, MinimizerStatus, minimize,
+    minimize_to_handoff,
 };

@@ -144,5 +144,7 @@ fn each_invalid_field_is_named() {
     // NaN cannot be written in JSON; validate catches it in memory.
     let mut p = good();
     p.strain = f64::NAN;
-    assert_eq!(p.validate(), Err("strain must be finite, got NaN".into()));
+    let e = p.validate().expect_err("NaN strain");
+    assert!(matches!(e, InvalidPacking::Strain { strain } if strain.is_nan()));
+    assert_eq!(e.to_string(), "strain must be finite, got NaN");
 }

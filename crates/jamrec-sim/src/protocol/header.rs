@@ -4,15 +4,11 @@
 //! [`RunParams`] (the tests below cover each); what older formats lack reads
 //! as the default it had then.
 
-use super::{ProtocolError, ProtocolMode, ProtocolParams, RunParams};
+use super::{ProtocolError, ProtocolMode, ProtocolParams, ResumeError, RunParams};
 use crate::elastic::ModuliParams;
 use crate::minimize::FireParams;
 use crate::msg;
 use crate::space::NeighborParams;
-
-fn bad(m: impl Into<String>) -> ProtocolError {
-    ProtocolError::Resume(m.into())
-}
 
 impl RunParams {
     /// The header of a run with these parameters, started at
@@ -86,12 +82,11 @@ impl RunParams {
 }
 
 /// The run parameters a header records. A header whose parameters do not
-/// validate, or whose target ladder does not follow from them, is refused.
+/// validate ([`ProtocolError::InvalidParams`]), or that lacks the FIRE
+/// settings, names an unknown protocol or has a target ladder that does not
+/// follow from its parameters ([`ProtocolError::Resume`]), is refused.
 pub fn params_from_header(h: &msg::RunHeader) -> Result<RunParams, ProtocolError> {
-    let f = h
-        .fire
-        .as_ref()
-        .ok_or_else(|| bad("header has no FIRE settings"))?;
+    let f = h.fire.as_ref().ok_or(ResumeError::NoFireSettings)?;
     let mut p = RunParams::new(h.dim as usize, h.n as usize, h.alpha, h.seed);
     p.size_ratio = h.size_ratio;
     p.diameters = Some(h.diameters.clone());
@@ -119,10 +114,7 @@ pub fn params_from_header(h: &msg::RunHeader) -> Result<RunParams, ProtocolError
             Ok(msg::Protocol::Newton) => ProtocolMode::Newton,
             Ok(msg::Protocol::Reference | msg::Protocol::Unspecified) => ProtocolMode::Reference,
             Err(_) => {
-                return Err(bad(format!(
-                    "unknown protocol {} in the header",
-                    h.protocol
-                )));
+                return Err(ResumeError::UnknownProtocol { code: h.protocol }.into());
             }
         },
         newton_handoff: if h.newton_handoff > 0.0 {
@@ -155,8 +147,11 @@ pub fn params_from_header(h: &msg::RunHeader) -> Result<RunParams, ProtocolError
     };
     if let Some(m) = &h.moduli {
         p.moduli = ModuliParams {
-            dense_fallback_max: usize::try_from(m.dense_fallback_max)
-                .map_err(|_| bad("the header's dense_fallback_max does not fit this machine"))?,
+            dense_fallback_max: usize::try_from(m.dense_fallback_max).map_err(|_| {
+                ResumeError::DenseFallbackTooLarge {
+                    value: m.dense_fallback_max,
+                }
+            })?,
             eigen_cutoff: m.eigen_cutoff,
             lu_residual_max: m.lu_residual_max,
         };
@@ -181,9 +176,7 @@ pub fn params_from_header(h: &msg::RunHeader) -> Result<RunParams, ProtocolError
     p.no_timings = h.wall_start_unix_ms == 0;
     p.validate()?;
     if p.protocol.targets() != h.pressure_targets {
-        return Err(bad(
-            "the header's target ladder does not match its parameters",
-        ));
+        return Err(ResumeError::LadderMismatch.into());
     }
     Ok(p)
 }
@@ -302,6 +295,16 @@ mod tests {
         let mut h = RunParams::new(2, 32, 2.0, 1).header(5);
         h.protocol = 99;
         let e = params_from_header(&h).expect_err("refused");
-        assert!(e.to_string().contains("unknown protocol 99"), "{e}");
+        assert!(
+            matches!(
+                e,
+                ProtocolError::Resume(ResumeError::UnknownProtocol { code: 99 })
+            ),
+            "{e:?}"
+        );
+        assert_eq!(
+            e.to_string(),
+            "cannot resume: unknown protocol 99 in the header"
+        );
     }
 }

@@ -10,7 +10,7 @@
 use super::bracket::Anchored;
 use super::context::{Context, Counters};
 use super::refine::{Refinement, refine_in_phi};
-use super::{ProtocolError, ProtocolMode, RunParams, Trial};
+use super::{InvalidParams, ProtocolError, ProtocolMode, RunParams, Trial};
 use crate::energy::{ForceField, PowerLaw};
 use crate::record::NullSink;
 use crate::space::Packing;
@@ -45,24 +45,25 @@ pub fn locate_change<const D: usize>(
 ) -> Result<Option<LocatedChange<D>>, ProtocolError> {
     params.validate()?;
     if params.dim != D {
-        return Err(ProtocolError::InvalidParams(format!(
-            "dim {} located with a {D}D engine",
-            params.dim
-        )));
+        return Err(InvalidParams::LocateEngineDim {
+            dim: params.dim,
+            engine: D,
+        }
+        .into());
     }
     if params.protocol.mode != ProtocolMode::Newton {
-        return Err(ProtocolError::InvalidParams(
-            "locating a change needs the Newton protocol".into(),
-        ));
+        return Err(InvalidParams::LocateNeedsNewton.into());
     }
     if !(phi_max > packing.phi()) {
-        return Err(ProtocolError::InvalidParams(format!(
-            "phi_max {phi_max} is not above the packing's phi {}",
-            packing.phi()
-        )));
+        return Err(InvalidParams::PhiMaxNotAbove {
+            phi_max,
+            phi: packing.phi(),
+        }
+        .into());
     }
-    let potential =
-        PowerLaw::new(params.alpha).ok_or_else(|| ProtocolError::InvalidParams("alpha".into()))?;
+    let potential = PowerLaw::new(params.alpha).ok_or(InvalidParams::Alpha {
+        alpha: params.alpha,
+    })?;
     let field = ForceField::new(potential, packing.max_diameter(), params.neighbors);
     let mut sink = NullSink;
     let mut ctx = Context {

@@ -16,7 +16,7 @@ mod trial;
 
 pub use context::Counters;
 pub use encode::packing_from_state;
-pub use error::ProtocolError;
+pub use error::{InvalidParams, ProtocolError, ResumeError};
 pub use header::params_from_header;
 pub use locate::{LocatedChange, locate_change};
 pub use params::{ProtocolMode, ProtocolParams, RunParams};

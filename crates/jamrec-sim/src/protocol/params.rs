@@ -1,6 +1,6 @@
 //! Parameters of a trajectory, with documented defaults.
 
-use super::ProtocolError;
+use super::{InvalidParams, ProtocolError};
 use crate::elastic::{ModuliParams, NewtonParams};
 use crate::minimize::FireParams;
 use crate::space::NeighborParams;
@@ -196,18 +196,21 @@ impl RunParams {
             .unwrap_or_else(|| crate::space::bidisperse_diameters(self.n, self.size_ratio))
     }
 
-    /// Checks every parameter; the message names the offender.
+    /// Checks every parameter; the error names the offender
+    /// ([`ProtocolError::InvalidParams`]).
     pub fn validate(&self) -> Result<(), ProtocolError> {
-        let bad = |m: String| Err(ProtocolError::InvalidParams(m));
+        self.check().map_err(ProtocolError::from)
+    }
+
+    /// [`validate`](Self::validate)'s checks, with the bare reason.
+    pub(crate) fn check(&self) -> Result<(), InvalidParams> {
+        use InvalidParams::{NotPositive, OutOfRange};
         let p = &self.protocol;
         if self.dim != 2 && self.dim != 3 {
-            return bad(format!("dim must be 2 or 3, got {}", self.dim));
+            return Err(InvalidParams::Dim { dim: self.dim });
         }
         if self.n < 16 || self.n % 2 != 0 {
-            return bad(format!(
-                "n must be an even number of at least 16, got {}",
-                self.n
-            ));
+            return Err(InvalidParams::ParticleCount { n: self.n });
         }
         // The box at the densest state the ladder reaches (phi <= 0.9 in 2D,
         // 0.74 in 3D) must hold the minimum image of the interaction range.
@@ -222,29 +225,29 @@ impl RunParams {
         let side = (vol / phi_max).powf(1.0 / self.dim as f64);
         let range = diam.iter().copied().fold(0.0, f64::max) + self.neighbors.skin;
         if diam.len() == self.n && side < 2.0 * range {
-            return bad(format!(
-                "n = {} is too small in {}D: the box side ({side:.2}) must stay above twice the interaction range ({range:.2})",
-                self.n, self.dim
-            ));
+            return Err(InvalidParams::TooFewParticles {
+                n: self.n,
+                dim: self.dim,
+                side,
+                range,
+            });
         }
         if !(self.alpha.is_finite() && self.alpha >= 2.0) {
-            return bad(format!(
-                "alpha must be a finite number >= 2, got {}",
-                self.alpha
-            ));
+            return Err(InvalidParams::Alpha { alpha: self.alpha });
         }
         if !(self.size_ratio.is_finite() && self.size_ratio >= 1.0 && self.size_ratio <= 10.0) {
-            return bad(format!(
-                "size ratio must be in [1, 10], got {}",
-                self.size_ratio
-            ));
+            return Err(OutOfRange {
+                name: "size ratio",
+                value: self.size_ratio,
+                allowed: "in [1, 10]",
+            });
         }
         if let Some(d) = &self.diameters {
             if d.len() != self.n || d.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
-                return bad("diameters must be n positive finite numbers".into());
+                return Err(InvalidParams::Diameters);
             }
         }
-        for (name, v) in [
+        for (name, value) in [
             ("p-min", p.pressure_min),
             ("p-max", p.pressure_max),
             ("zeta", p.zeta),
@@ -262,71 +265,82 @@ impl RunParams {
             ("moduli.eigen_cutoff", self.moduli.eigen_cutoff),
             ("moduli.lu_residual_max", self.moduli.lu_residual_max),
         ] {
-            if !(v.is_finite() && v > 0.0) {
-                return bad(format!("{name} must be a positive finite number, got {v}"));
+            if !(value.is_finite() && value > 0.0) {
+                return Err(NotPositive { name, value });
             }
         }
         if p.pressure_min >= p.pressure_max {
-            return bad(format!(
-                "p-min ({:e}) must be below p-max ({:e})",
-                p.pressure_min, p.pressure_max
-            ));
+            return Err(InvalidParams::PressureOrder {
+                min: p.pressure_min,
+                max: p.pressure_max,
+            });
         }
         if p.pressure_max > 1.0 {
-            return bad(format!(
-                "p-max must be at most 1 (overlaps beyond the potential's range), got {}",
-                p.pressure_max
-            ));
+            return Err(OutOfRange {
+                name: "p-max",
+                value: p.pressure_max,
+                allowed: "at most 1 (overlaps beyond the potential's range)",
+            });
         }
         if p.zeta >= 0.1 {
-            return bad(format!("zeta must be below 0.1, got {}", p.zeta));
+            return Err(OutOfRange {
+                name: "zeta",
+                value: p.zeta,
+                allowed: "below 0.1",
+            });
         }
         if p.per_decade == 0 || p.per_decade > 1000 {
-            return bad(format!(
-                "per-decade must be in 1..=1000, got {}",
-                p.per_decade
-            ));
+            return Err(OutOfRange {
+                name: "per-decade",
+                value: f64::from(p.per_decade),
+                allowed: "in 1..=1000",
+            });
         }
         if p.dphi_initial > 0.1 {
-            return bad(format!(
-                "dphi-initial must be at most 0.1, got {}",
-                p.dphi_initial
-            ));
+            return Err(OutOfRange {
+                name: "dphi-initial",
+                value: p.dphi_initial,
+                allowed: "at most 0.1",
+            });
         }
         if p.phi_initial >= 0.01 {
-            return bad(format!(
-                "phi-initial must be below 0.01 (PHYSICS.md 5.1), got {}",
-                p.phi_initial
-            ));
+            return Err(OutOfRange {
+                name: "phi-initial",
+                value: p.phi_initial,
+                allowed: "below 0.01 (PHYSICS.md 5.1)",
+            });
         }
         if p.bracket_rel_width >= 1.0 || p.bracket_rel_width < 1e3 * p.zeta {
-            return bad(format!(
-                "bracket-width must lie in [1000 zeta, 1), got {} with zeta {}",
-                p.bracket_rel_width, p.zeta
-            ));
+            return Err(InvalidParams::BracketWidth {
+                width: p.bracket_rel_width,
+                zeta: p.zeta,
+            });
         }
         if self.alpha > 2.0 && p.seed_pressure > 1e-2 {
-            return bad(format!(
-                "seed-pressure must be at most 1e-2, got {}",
-                p.seed_pressure
-            ));
+            return Err(OutOfRange {
+                name: "seed-pressure",
+                value: p.seed_pressure,
+                allowed: "at most 1e-2",
+            });
         }
         if !(p.newton_handoff.is_finite() && (0.0..1.0).contains(&p.newton_handoff)) {
-            return bad(format!(
-                "newton-handoff must be below 1, got {}",
-                p.newton_handoff
-            ));
+            return Err(OutOfRange {
+                name: "newton-handoff",
+                value: p.newton_handoff,
+                allowed: "below 1",
+            });
         }
         if self.newton.max_steps == 0 {
-            return bad("newton.max_steps must be at least 1".into());
+            return Err(InvalidParams::NoNewtonSteps);
         }
-        self.fire.validate().map_err(ProtocolError::InvalidParams)
+        Ok(self.fire.validate()?)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::minimize::FireParamsError;
 
     #[test]
     fn ladder_is_log_spaced_and_ends_at_p_max() {
@@ -346,6 +360,7 @@ mod tests {
         assert!(r.validate().is_ok());
         r.n = 31;
         assert!(r.validate().unwrap_err().to_string().contains("even"));
+        assert_eq!(r.check(), Err(InvalidParams::ParticleCount { n: 31 }));
         let mut r = RunParams::new(4, 32, 2.0, 1);
         assert!(r.validate().unwrap_err().to_string().contains("dim"));
         r = RunParams::new(2, 32, 1.5, 1);
@@ -361,6 +376,22 @@ mod tests {
         r = RunParams::new(2, 32, 2.0, 1);
         r.protocol.zeta = f64::NAN;
         assert!(r.validate().unwrap_err().to_string().contains("zeta"));
+        r = RunParams::new(2, 32, 2.0, 1);
+        r.protocol.per_decade = 0;
+        assert_eq!(
+            r.validate().unwrap_err().to_string(),
+            "invalid parameter: per-decade must be in 1..=1000, got 0"
+        );
+        r = RunParams::new(2, 32, 2.0, 1);
+        r.fire.max_iterations = 0;
+        assert_eq!(
+            r.check(),
+            Err(InvalidParams::Fire(FireParamsError::NoIterations))
+        );
+        assert_eq!(
+            r.validate().unwrap_err().to_string(),
+            "invalid parameter: fire.max_iterations must be at least 1"
+        );
         assert_eq!(RunParams::new(3, 64, 2.5, 7).run_id(), "d3-n64-a2500-s7");
     }
 }

@@ -14,7 +14,7 @@
 use super::bracket::Anchored;
 use super::context::Counters;
 use super::run::StateRow;
-use super::{ProtocolError, RunParams, Trial};
+use super::{InvalidParams, ProtocolError, ResumeError, RunParams, Trial};
 use crate::energy::{ForceField, PowerLaw};
 use crate::minimize::{FireReport, MinimizerStatus};
 use crate::msg;
@@ -39,13 +39,9 @@ pub struct ResumePoint<const D: usize> {
     pub n_changes: u64,
 }
 
-fn bad(m: impl Into<String>) -> ProtocolError {
-    ProtocolError::Resume(m.into())
-}
-
 /// The minimizer status recorded with state `k`; an unspecified or unknown
 /// code is refused (a state's status is never guessed).
-fn status(code: i32, k: impl std::fmt::Display) -> Result<MinimizerStatus, ProtocolError> {
+fn status(code: i32, state: usize) -> Result<MinimizerStatus, ResumeError> {
     Ok(match msg::MinimizerStatus::try_from(code) {
         Ok(msg::MinimizerStatus::Converged) => MinimizerStatus::Converged,
         Ok(msg::MinimizerStatus::Unjammed) => MinimizerStatus::Unjammed,
@@ -54,13 +50,17 @@ fn status(code: i32, k: impl std::fmt::Display) -> Result<MinimizerStatus, Proto
         Ok(msg::MinimizerStatus::Newton) => MinimizerStatus::Newton,
         Ok(msg::MinimizerStatus::Handoff) => MinimizerStatus::Handoff,
         Ok(msg::MinimizerStatus::Unspecified) | Err(_) => {
-            return Err(bad(format!("state {k}: unknown minimizer status {code}")));
+            return Err(ResumeError::UnknownMinimizerStatus { state, code });
         }
     })
 }
 
 /// Rebuilds the state of a recorded run after ladder state `from_state`
 /// (default: the last complete one).
+///
+/// # Errors
+/// [`ProtocolError::Resume`] when that state is not complete, does not fit
+/// `params` or does not reproduce its recorded pressure.
 pub fn resume_point<const D: usize>(
     messages: &[Message],
     params: &RunParams,
@@ -98,13 +98,9 @@ pub fn resume_point<const D: usize>(
     let k = match from_state {
         Some(k) if complete.contains(&k) => k,
         Some(k) => {
-            return Err(bad(format!(
-                "state {k} is not a complete accepted state of the recording"
-            )));
+            return Err(ResumeError::NotComplete { state: k }.into());
         }
-        None => *complete
-            .last()
-            .ok_or_else(|| bad("the recording has no complete accepted state"))?,
+        None => *complete.last().ok_or(ResumeError::NoCompleteState)?,
     };
     // The prefix: everything before the first message of a later target.
     let end = messages
@@ -193,16 +189,14 @@ pub fn resume_point<const D: usize>(
             _ => {}
         }
     }
-    let s = *states
-        .last()
-        .ok_or_else(|| bad("no accepted state before the resume point"))?;
+    let s = *states.last().ok_or(ResumeError::NoStateBefore)?;
     if s.dim as usize != D || s.positions.len() != D * params.n || s.diameters.len() != params.n {
-        return Err(bad(format!(
-            "state {k} does not match the header's dimension and particle count"
-        )));
+        return Err(ResumeError::ShapeMismatch { state: k }.into());
     }
     let packing = super::encode::packing_from_state::<D>(s);
-    let potential = PowerLaw::new(params.alpha).ok_or_else(|| bad("alpha"))?;
+    let potential = PowerLaw::new(params.alpha).ok_or(InvalidParams::Alpha {
+        alpha: params.alpha,
+    })?;
     let mut field = ForceField::<D>::new(potential, packing.max_diameter(), params.neighbors);
     let report = FireReport {
         status: status(s.minimizer_status, k)?,
@@ -212,9 +206,12 @@ pub fn resume_point<const D: usize>(
     };
     let trial = Trial::measure(packing, report, &mut field);
     if trial.pressure().to_bits() != s.pressure.to_bits() {
-        return Err(bad(format!(
-            "state {k} does not reproduce its recorded pressure: recorded with another build?"
-        )));
+        return Err(ResumeError::PressureNotReproduced {
+            state: k,
+            recorded: s.pressure,
+            measured: trial.pressure(),
+        }
+        .into());
     }
     let slope = if states.len() >= 2 {
         let p = states[states.len() - 2];

@@ -19,7 +19,7 @@ use super::compress::{Aim, Reached, Search, predicted_dphi, reach_target, secant
 use super::context::{Context, Counters};
 use super::encode::{StateLabel, StepLabel, displacement_field, step_message};
 use super::resume::ResumePoint;
-use super::{ProtocolError, RunParams, Trial};
+use super::{InvalidParams, ProtocolError, RunParams, Trial};
 use crate::energy::{ForceField, PowerLaw};
 use crate::msg;
 use crate::record::Sink;
@@ -100,10 +100,11 @@ fn run_inner<const D: usize>(
 ) -> Result<RunSummary, ProtocolError> {
     params.validate()?;
     if params.dim != D {
-        return Err(ProtocolError::InvalidParams(format!(
-            "dim {} run with a {D}D engine",
-            params.dim
-        )));
+        return Err(InvalidParams::RunEngineDim {
+            dim: params.dim,
+            engine: D,
+        }
+        .into());
     }
     let t_start = Instant::now();
     let timings = !params.no_timings;
@@ -129,7 +130,7 @@ fn run_inner<const D: usize>(
     }
     let start_alpha = if seeded { 2.0 } else { params.alpha };
     let potential =
-        PowerLaw::new(start_alpha).ok_or_else(|| ProtocolError::InvalidParams("alpha".into()))?;
+        PowerLaw::new(start_alpha).ok_or(InvalidParams::Alpha { alpha: start_alpha })?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(params.seed);
     let packing = Packing::<D>::random(diameters, p.phi_initial, &mut rng);
     let field = ForceField::new(potential, packing.max_diameter(), params.neighbors);
@@ -144,8 +145,9 @@ fn run_inner<const D: usize>(
         counters,
     };
     if resume.is_some() {
-        let potential = PowerLaw::new(params.alpha)
-            .ok_or_else(|| ProtocolError::InvalidParams("alpha".into()))?;
+        let potential = PowerLaw::new(params.alpha).ok_or(InvalidParams::Alpha {
+            alpha: params.alpha,
+        })?;
         ctx.field.set_potential(potential);
     }
     // The states and changes recorded so far, kept when the ladder fails:
@@ -316,8 +318,9 @@ fn ladder<const D: usize>(
         let seed_slope = r
             .last_overshoot
             .and_then(|o| secant((r.accepted.phi(), seed_p), o));
-        let potential = PowerLaw::new(params.alpha)
-            .ok_or_else(|| ProtocolError::InvalidParams("alpha".into()))?;
+        let potential = PowerLaw::new(params.alpha).ok_or(InvalidParams::Alpha {
+            alpha: params.alpha,
+        })?;
         ctx.field.set_potential(potential);
         current = ctx.relax(r.accepted.packing, true)?;
         let step = relaxed_step(ctx, &current, msg::Phase::Switch)?;

@@ -10,4 +10,6 @@
 
 mod spec;
 
-pub use spec::{GroupSpec, Job, Shard, StudyError, StudySpec, derive_seed};
+pub use spec::{
+    GroupSpec, InvalidStudy, Job, Shard, ShardError, StudyError, StudySpec, derive_seed,
+};

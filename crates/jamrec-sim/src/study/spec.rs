@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use crate::protocol::{ProtocolParams, RunParams};
+use crate::protocol::{InvalidParams, ProtocolParams, RunParams};
 
 /// Why a study file is unusable.
 #[derive(Debug, thiserror::Error)]
@@ -19,12 +19,13 @@ pub enum StudyError {
         source: std::io::Error,
     },
     /// The TOML is malformed or has unknown keys.
-    #[error("malformed study file {}: {message}", path.display())]
+    #[error("malformed study file {}: {}", path.display(), one_line(error))]
     Toml {
         /// The file.
         path: PathBuf,
-        /// The parser's message (one line).
-        message: String,
+        /// The parser's error; the message shows its text on one line (its
+        /// `Display` adds the source snippet over several).
+        error: toml::de::Error,
     },
     /// A value is out of range.
     #[error("invalid study {}: {reason}", path.display())]
@@ -32,7 +33,73 @@ pub enum StudyError {
         /// The file.
         path: PathBuf,
         /// What is wrong.
-        reason: String,
+        reason: InvalidStudy,
+    },
+}
+
+fn one_line(e: &toml::de::Error) -> String {
+    e.message().trim().replace('\n', " ")
+}
+
+/// What makes a parsed study describe no usable set of trajectories.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum InvalidStudy {
+    /// The study has no group.
+    #[error("no [[group]]")]
+    NoGroups,
+    /// A group with no sizes, no alphas or no trajectories.
+    #[error("group dim = {dim}: sizes, alphas and trajectories must be non-empty")]
+    EmptyGroup {
+        /// The group's dimension.
+        dim: usize,
+    },
+    /// One trajectory's parameters do not validate.
+    #[error("dim {dim} N {n} alpha {alpha}: invalid parameter: {reason}")]
+    Trajectory {
+        /// Its dimension.
+        dim: usize,
+        /// Its particle number.
+        n: usize,
+        /// Its exponent.
+        alpha: f64,
+        /// What is wrong with its parameters.
+        reason: InvalidParams,
+    },
+    /// Two trajectories would write the same recording.
+    #[error("two trajectories map to the same recording (repeated sizes or alphas?)")]
+    DuplicateRecording,
+}
+
+/// Why a shard `K/N` does not parse.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ShardError {
+    /// No `/` in the text.
+    #[error("shard {text:?} is not of the form K/N")]
+    Form {
+        /// The text given.
+        text: String,
+    },
+    /// `K` is not a number.
+    #[error("shard index {text:?} is not a number")]
+    Index {
+        /// The text before the `/`.
+        text: String,
+    },
+    /// `N` is not a number.
+    #[error("shard count {text:?} is not a number")]
+    Count {
+        /// The text after the `/`.
+        text: String,
+    },
+    /// Not `0 <= K < N`.
+    #[error("shard {index}/{count}: need 0 <= K < N")]
+    OutOfRange {
+        /// `K`.
+        index: usize,
+        /// `N`.
+        count: usize,
     },
 }
 
@@ -107,20 +174,20 @@ pub struct Shard {
 
 impl Shard {
     /// Parses `K/N` (0 <= K < N).
-    pub fn parse(s: &str) -> Result<Self, String> {
+    pub fn parse(s: &str) -> Result<Self, ShardError> {
         let (k, n) = s
             .split_once('/')
-            .ok_or_else(|| format!("shard {s:?} is not of the form K/N"))?;
+            .ok_or_else(|| ShardError::Form { text: s.into() })?;
         let index: usize = k
             .trim()
             .parse()
-            .map_err(|_| format!("shard index {k:?} is not a number"))?;
+            .map_err(|_| ShardError::Index { text: k.into() })?;
         let count: usize = n
             .trim()
             .parse()
-            .map_err(|_| format!("shard count {n:?} is not a number"))?;
+            .map_err(|_| ShardError::Count { text: n.into() })?;
         if count == 0 || index >= count {
-            return Err(format!("shard {index}/{count}: need 0 <= K < N"));
+            return Err(ShardError::OutOfRange { index, count });
         }
         Ok(Self { index, count })
     }
@@ -157,9 +224,9 @@ impl StudySpec {
             path: path.to_owned(),
             source,
         })?;
-        let spec: Self = toml::from_str(&text).map_err(|e| StudyError::Toml {
+        let spec: Self = toml::from_str(&text).map_err(|error| StudyError::Toml {
             path: path.to_owned(),
-            message: e.message().trim().replace('\n', " "),
+            error,
         })?;
         let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
         let out = if spec.out.is_absolute() {
@@ -176,17 +243,14 @@ impl StudySpec {
 
     /// Expands the study into its trajectories, biggest first (N descending,
     /// then dimension, alpha, index), each validated.
-    pub fn jobs(&self, out: &Path) -> Result<Vec<Job>, String> {
+    pub fn jobs(&self, out: &Path) -> Result<Vec<Job>, InvalidStudy> {
         if self.group.is_empty() {
-            return Err("no [[group]]".into());
+            return Err(InvalidStudy::NoGroups);
         }
         let mut jobs = Vec::new();
         for g in &self.group {
             if g.sizes.is_empty() || g.alphas.is_empty() || g.trajectories == 0 {
-                return Err(format!(
-                    "group dim = {}: sizes, alphas and trajectories must be non-empty",
-                    g.dim
-                ));
+                return Err(InvalidStudy::EmptyGroup { dim: g.dim });
             }
             for &n in &g.sizes {
                 for &alpha in &g.alphas {
@@ -211,9 +275,12 @@ impl StudySpec {
                         p.secant_steps = self.secant;
                         params.protocol = p;
                         params.command_line = format!("jamrec study ({} #{index})", self.name);
-                        params
-                            .validate()
-                            .map_err(|e| format!("dim {} N {n} alpha {alpha}: {e}", g.dim))?;
+                        params.check().map_err(|reason| InvalidStudy::Trajectory {
+                            dim: g.dim,
+                            n,
+                            alpha,
+                            reason,
+                        })?;
                         let path = out.join(format!("{}.mcap", params.run_id()));
                         jobs.push(Job {
                             order: 0,
@@ -239,9 +306,7 @@ impl StudySpec {
         let mut ids: Vec<&str> = jobs.iter().map(|j| j.path.to_str().unwrap_or("")).collect();
         ids.sort_unstable();
         if ids.windows(2).any(|w| w[0] == w[1]) {
-            return Err(
-                "two trajectories map to the same recording (repeated sizes or alphas?)".into(),
-            );
+            return Err(InvalidStudy::DuplicateRecording);
         }
         Ok(jobs)
     }
@@ -282,6 +347,13 @@ mod tests {
         );
         let shard = Shard::parse("1/3").expect("shard");
         assert_eq!(jobs.iter().filter(|j| shard.contains(j.order)).count(), 3);
-        assert!(Shard::parse("3/3").is_err() && Shard::parse("x").is_err());
+        assert_eq!(
+            Shard::parse("3/3"),
+            Err(ShardError::OutOfRange { index: 3, count: 3 })
+        );
+        assert_eq!(
+            Shard::parse("x"),
+            Err(ShardError::Form { text: "x".into() })
+        );
     }
 }
