@@ -18,11 +18,11 @@
 
 use std::time::Instant;
 
-use super::compress::{Aim, Search, predicted_dphi, reach_target, secant};
+use super::compress::{SearchOutcome, TargetSearch, predicted_dphi, reach_target, secant};
 use super::context::Context;
 use super::encode::{StateLabel, displacements, flat, max_norm, max_norm_backbone};
 use super::refine::{Event, Refinement, bisect_in_phi, classify_event, escape, refine_in_phi};
-use super::trial::Trial;
+use super::state::LabeledState;
 use super::{ProtocolError, ProtocolMode};
 use crate::msg;
 
@@ -31,23 +31,12 @@ use crate::msg;
 /// about 1e-9 relative at onset, 1e-12 at high pressure).
 pub const P_JUMP_MIN: f64 = 1e-6;
 
-/// A state with the target it was accepted at and the step clock at acceptance.
-#[derive(Clone, Debug)]
-pub struct Anchored<const D: usize> {
-    /// The state.
-    pub trial: Trial<D>,
-    /// Its target pressure.
-    pub target: f64,
-    /// Step clock at acceptance.
-    pub step: u64,
-}
-
 /// Brackets every change between ladder states `lo` (index `from`) and `hi`
 /// (index `to`) and emits one `ContactChange` per change. Returns how many.
 pub fn bracket_interval<const D: usize>(
     ctx: &mut Context<'_, D>,
-    lo: &Anchored<D>,
-    hi: &Anchored<D>,
+    lo: &LabeledState<D>,
+    hi: &LabeledState<D>,
     from: u64,
     to: u64,
     change_index: &mut u64,
@@ -55,15 +44,15 @@ pub fn bracket_interval<const D: usize>(
     let t0 = Instant::now();
     let width = ctx.params.protocol.bracket_rel_width;
     let newton = ctx.params.protocol.mode == ProtocolMode::Newton;
-    let goal = ctx.bracket_network(&hi.trial);
+    let goal = ctx.bracket_network(&hi.state);
     let mut start = lo.clone();
     let mut found = 0u64;
     // The network before the last change and the phi it was located at.
     let mut last: Option<(crate::energy::ContactNetwork, f64)> = None;
-    while ctx.bracket_network(&start.trial) != goal
+    while ctx.bracket_network(&start.state) != goal
         && found < u64::from(ctx.params.protocol.max_changes_per_interval)
     {
-        let net_a = ctx.bracket_network(&start.trial);
+        let net_a = ctx.bracket_network(&start.state);
         // The Newton protocol goes straight to the location in phi, from the
         // state along its family, and steps past it where that ping-pongs
         // (below).
@@ -99,8 +88,8 @@ pub fn bracket_interval<const D: usize>(
             // an instability. FIRE decides where the packing goes from a
             // finite step past it.
             let undoes_last = last.as_ref().is_some_and(|(net, phi)| {
-                ctx.bracket_network(&cut.b.trial) == *net
-                    && (cut.b.trial.phi() - phi).abs() <= 64.0 * f64::EPSILON * phi
+                ctx.bracket_network(&cut.b.state) == *net
+                    && (cut.b.state.phi() - phi).abs() <= 64.0 * f64::EPSILON * phi
             });
             if undoes_last {
                 let before = last.as_ref().map(|l| l.0.clone()).unwrap_or_default();
@@ -129,7 +118,7 @@ pub fn bracket_interval<const D: usize>(
         // The cap, not the width or a jump, ended the bisection.
         let mut step_cap = in_p
             && !cut.ended_on_jump
-            && (b.trial.pressure() - a.trial.pressure()) / a.trial.pressure() > width;
+            && (b.state.pressure() - a.state.pressure()) / a.state.pressure() > width;
         let mut steps = cut.steps;
         if unjammed {
             step_cap = refined.capped;
@@ -142,13 +131,13 @@ pub fn bracket_interval<const D: usize>(
         }
         // A few ulps of phi apart, P still differs by far more than its
         // rounding (about 1e-9 relative at onset): an instability.
-        let p_jump = (b.trial.pressure() - a.trial.pressure()).abs() / a.trial.pressure();
+        let p_jump = (b.state.pressure() - a.state.pressure()).abs() / a.state.pressure();
         let event = if cut.ended_on_jump
             || (!in_p && !unjammed && !refined.capped && p_jump > P_JUMP_MIN)
         {
             msg::ChangeEvent::Instability
         } else {
-            match classify_event(&net_a, &ctx.bracket_network(&b.trial)) {
+            match classify_event(&net_a, &ctx.bracket_network(&b.state)) {
                 Event::ContactFormed(..) => msg::ChangeEvent::ContactFormed,
                 Event::ContactOpened(..) => msg::ChangeEvent::ContactOpened,
                 Event::Other => msg::ChangeEvent::Rearrangement,
@@ -156,7 +145,7 @@ pub fn bracket_interval<const D: usize>(
         };
         found += 1;
         let truncated = found >= u64::from(ctx.params.protocol.max_changes_per_interval)
-            && ctx.bracket_network(&b.trial) != goal;
+            && ctx.bracket_network(&b.state) != goal;
         emit_change(
             ctx,
             a,
@@ -170,7 +159,7 @@ pub fn bracket_interval<const D: usize>(
             (event, refined.steps),
         )?;
         *change_index += 1;
-        last = Some((net_a, b.trial.phi()));
+        last = Some((net_a, b.state.phi()));
         start = cut.b;
     }
     ctx.counters.bracket_time += t0.elapsed();
@@ -179,8 +168,8 @@ pub fn bracket_interval<const D: usize>(
 
 /// A bracket `[a, b]` of one change and how it was narrowed.
 struct Cut<const D: usize> {
-    a: Anchored<D>,
-    b: Anchored<D>,
+    a: LabeledState<D>,
+    b: LabeledState<D>,
     steps: u32,
     ended_on_jump: bool,
     hist_w: Vec<f64>,
@@ -189,7 +178,7 @@ struct Cut<const D: usize> {
 }
 
 impl<const D: usize> Cut<D> {
-    fn new(a: Anchored<D>, b: Anchored<D>) -> Self {
+    fn new(a: LabeledState<D>, b: LabeledState<D>) -> Self {
         Self {
             a,
             b,
@@ -204,7 +193,7 @@ impl<const D: usize> Cut<D> {
 
 /// Appends the bracket's widths and displacement to its history.
 fn record_cut<const D: usize>(cut: &mut Cut<D>) {
-    let (a, b) = (&cut.a.trial, &cut.b.trial);
+    let (a, b) = (&cut.a.state, &cut.b.state);
     cut.hist_w
         .push((b.pressure() - a.pressure()) / a.pressure());
     cut.hist_phi.push((b.phi() - a.phi()) / a.phi());
@@ -221,41 +210,41 @@ fn record_cut<const D: usize>(cut: &mut Cut<D>) {
 /// jump ends it, or 200 steps.
 fn bisect_in_p<const D: usize>(
     ctx: &mut Context<'_, D>,
-    start: &Anchored<D>,
-    hi: &Anchored<D>,
+    start: &LabeledState<D>,
+    hi: &LabeledState<D>,
     net_a: &crate::energy::ContactNetwork,
     target_index: u32,
     width: f64,
 ) -> Result<Cut<D>, ProtocolError> {
     let newton = ctx.params.protocol.mode == ProtocolMode::Newton;
     let mut cut = Cut::new(start.clone(), hi.clone());
-    while (cut.b.trial.pressure() - cut.a.trial.pressure()) / cut.a.trial.pressure() > width
+    while (cut.b.state.pressure() - cut.a.state.pressure()) / cut.a.state.pressure() > width
         && cut.steps < 200
     {
         let mid = (cut.a.target * cut.b.target).sqrt();
         // After a jump the lower end can lie above the next midpoint:
         // the Newton protocol then brackets in phi alone.
-        if newton && mid <= cut.a.trial.pressure() * (1.0 + ctx.params.protocol.zeta) {
+        if newton && mid <= cut.a.state.pressure() * (1.0 + ctx.params.protocol.zeta) {
             break;
         }
-        let pa = (cut.a.trial.phi(), cut.a.trial.pressure());
-        let pb = (cut.b.trial.phi(), cut.b.trial.pressure());
+        let pa = (cut.a.state.phi(), cut.a.state.pressure());
+        let pb = (cut.b.state.phi(), cut.b.state.pressure());
         let gap = pb.0 - pa.0;
         let dphi = predicted_dphi(pa.1, mid, secant(pa, pb), gap.max(0.0), 0.5 * gap.abs());
-        let aim = Aim {
+        let search = TargetSearch {
             target: mid,
             dphi,
             phase: msg::Phase::Bracket,
             target_index,
         };
-        let jumped = match reach_target(ctx, &cut.a.trial, aim)? {
-            Search::Accepted(r) => {
-                let next = Anchored {
-                    trial: r.accepted,
+        let jumped = match reach_target(ctx, &cut.a.state, search)? {
+            SearchOutcome::Accepted(r) => {
+                let next = LabeledState {
+                    state: r.accepted,
                     target: mid,
                     step: r.step,
                 };
-                if ctx.bracket_network(&next.trial) == *net_a {
+                if ctx.bracket_network(&next.state) == *net_a {
                     cut.a = next;
                 } else {
                     cut.b = next;
@@ -267,16 +256,16 @@ fn bisect_in_p<const D: usize>(
             // If the last state below the jump has already left the
             // lower network, a change lies between `a` and it: bisect on
             // towards that one instead (the jump is bracketed later).
-            Search::Jump { below, above, step } => {
-                let below = Anchored {
-                    trial: below,
+            SearchOutcome::Jump { below, above, step } => {
+                let below = LabeledState {
+                    state: below,
                     target: mid,
                     step: step.saturating_sub(1),
                 };
-                if ctx.bracket_network(&below.trial) == *net_a {
+                if ctx.bracket_network(&below.state) == *net_a {
                     cut.a = below;
-                    cut.b = Anchored {
-                        trial: above,
+                    cut.b = LabeledState {
+                        state: above,
                         target: mid,
                         step,
                     };
@@ -300,8 +289,8 @@ fn bisect_in_p<const D: usize>(
 #[allow(clippy::too_many_arguments)]
 fn emit_change<const D: usize>(
     ctx: &mut Context<'_, D>,
-    a: &Anchored<D>,
-    b: &Anchored<D>,
+    a: &LabeledState<D>,
+    b: &LabeledState<D>,
     from: u64,
     to: u64,
     index: u64,
@@ -310,7 +299,7 @@ fn emit_change<const D: usize>(
     (bracket_step_cap, interval_truncated): (bool, bool),
     (event, refine_steps): (msg::ChangeEvent, u32),
 ) -> Result<(), ProtocolError> {
-    let label = |x: &Anchored<D>| StateLabel {
+    let label = |x: &LabeledState<D>| StateLabel {
         state_index: from,
         step: x.step,
         phase: msg::Phase::Bracket,
@@ -318,7 +307,7 @@ fn emit_change<const D: usize>(
         pressure_target: x.target,
     };
     let (la, lb) = (label(a), label(b));
-    let (na, nb) = (ctx.bracket_network(&a.trial), ctx.bracket_network(&b.trial));
+    let (na, nb) = (ctx.bracket_network(&a.state), ctx.bracket_network(&b.state));
     let added: Vec<(u32, u32)> = nb
         .iter()
         .filter(|p| na.binary_search(p).is_err())
@@ -329,7 +318,7 @@ fn emit_change<const D: usize>(
         .filter(|p| nb.binary_search(p).is_err())
         .copied()
         .collect();
-    let (ra, rb) = (&a.trial.obs.rattler, &b.trial.obs.rattler);
+    let (ra, rb) = (&a.state.obs.rattler, &b.state.obs.rattler);
     let entered = (0..ra.len())
         .filter(|&k| !ra[k] && rb[k])
         .map(|k| k as u32)
@@ -338,15 +327,15 @@ fn emit_change<const D: usize>(
         .filter(|&k| ra[k] && !rb[k])
         .map(|k| k as u32)
         .collect();
-    let (total, nonaffine) = displacements(&a.trial.packing, &b.trial.packing);
-    let lower_moduli = ctx.moduli(&a.trial, la);
-    let upper_moduli = ctx.moduli(&b.trial, lb);
+    let (total, nonaffine) = displacements(&a.state.packing, &b.state.packing);
+    let lower_moduli = ctx.moduli(&a.state, la);
+    let upper_moduli = ctx.moduli(&b.state, lb);
     let change = msg::ContactChange {
         change_index: index,
         from_state_index: from,
         to_state_index: to,
-        lower: Some(ctx.state_message(&a.trial, la)),
-        upper: Some(ctx.state_message(&b.trial, lb)),
+        lower: Some(ctx.state_message(&a.state, la)),
+        upper: Some(ctx.state_message(&b.state, lb)),
         lower_moduli: Some(lower_moduli),
         upper_moduli: Some(upper_moduli),
         added_i: added.iter().map(|p| p.0).collect(),
@@ -355,7 +344,7 @@ fn emit_change<const D: usize>(
         removed_j: removed.iter().map(|p| p.1).collect(),
         rattlers_entered: entered,
         rattlers_left: left,
-        relative_width: (b.trial.pressure() - a.trial.pressure()) / a.trial.pressure(),
+        relative_width: (b.state.pressure() - a.state.pressure()) / a.state.pressure(),
         bisection_steps: steps,
         max_displacement: max_norm(&total),
         max_nonaffine_displacement: max_norm_backbone(&nonaffine, ra, rb),
@@ -367,8 +356,8 @@ fn emit_change<const D: usize>(
         interval_truncated,
         event: event as i32,
         refine_steps,
-        pressure_star: a.trial.pressure(),
-        phi_rel_width: (b.trial.phi() - a.trial.phi()) / a.trial.phi(),
+        pressure_star: a.state.pressure(),
+        phi_rel_width: (b.state.phi() - a.state.phi()) / a.state.phi(),
     };
     ctx.emit(change)
 }

@@ -8,17 +8,18 @@
 //! a few ulps of phi (`dphi < 16 eps_mach phi`) that still jumps from below
 //! the target to above the window: no state on this path has P in the
 //! window. The search then returns both states of the jump
-//! ([`Search::Jump`]) instead of halving forever; the caller decides (the
+//! ([`SearchOutcome::Jump`]) instead of halving forever; the caller decides (the
 //! ladder accepts the state above and flags it, a bracket ends on it).
 
 use super::context::Context;
 use super::encode::{StepLabel, step_message};
-use super::{ProtocolError, ProtocolMode, Trial};
+use super::{ProtocolError, ProtocolMode, RelaxedState};
 use crate::msg;
 
-/// Where a search runs and what it aims at.
+/// One search for a target pressure, as [`reach_target`] runs it: the
+/// target, the first compression step, and the labels of the steps it emits.
 #[derive(Clone, Copy, Debug)]
-pub struct Aim {
+pub struct TargetSearch {
     /// Target pressure `P_t`.
     pub target: f64,
     /// First step in packing fraction.
@@ -29,29 +30,31 @@ pub struct Aim {
     pub target_index: u32,
 }
 
-/// Result of a search.
+/// How a search accepted its target: the accepted state, the step that
+/// accepted it, and the last overshoot on the way (for the next slope).
 #[derive(Clone, Debug)]
-pub struct Reached<const D: usize> {
+pub struct Acceptance<const D: usize> {
     /// The accepted state.
-    pub accepted: Trial<D>,
+    pub accepted: RelaxedState<D>,
     /// The last overshooting state's `(phi, P)`, if any (used for a slope).
     pub last_overshoot: Option<(f64, f64)>,
     /// Step clock value of the accepting step.
     pub step: u64,
 }
 
-/// How a search ended.
+/// How a search ended: its target accepted, or a jump of `P(phi)` over the
+/// acceptance window found.
 #[derive(Clone, Debug)]
-pub enum Search<const D: usize> {
+pub enum SearchOutcome<const D: usize> {
     /// The target was accepted.
-    Accepted(Reached<D>),
+    Accepted(Acceptance<D>),
     /// `P(phi)` jumps over the acceptance window between these two states,
     /// a few ulps of phi apart.
     Jump {
         /// Last state below the target.
-        below: Trial<D>,
+        below: RelaxedState<D>,
         /// First state above the window.
-        above: Trial<D>,
+        above: RelaxedState<D>,
         /// Step clock of `above`.
         step: u64,
     },
@@ -71,14 +74,14 @@ struct Overshoot {
 /// accepted or a jump over the window is found.
 pub fn reach_target<const D: usize>(
     ctx: &mut Context<'_, D>,
-    from: &Trial<D>,
-    aim: Aim,
-) -> Result<Search<D>, ProtocolError> {
+    from: &RelaxedState<D>,
+    search: TargetSearch,
+) -> Result<SearchOutcome<D>, ProtocolError> {
     let zeta = ctx.params.protocol.zeta;
-    let upper = (1.0 + zeta) * aim.target;
+    let upper = (1.0 + zeta) * search.target;
 
     let mut below = from.clone();
-    let mut dphi = aim.dphi;
+    let mut dphi = search.dphi;
     let mut last_overshoot = None;
     let newton = ctx.params.protocol.mode == ProtocolMode::Newton;
     // Below jamming (P = 0) the Newton protocol steps exactly as the
@@ -90,7 +93,7 @@ pub fn reach_target<const D: usize>(
         let phi = phi0 + dphi;
         if phi <= phi0 {
             return Err(ProtocolError::Resolution {
-                target: aim.target,
+                target: search.target,
                 phi: phi0,
                 dphi,
             });
@@ -110,9 +113,9 @@ pub fn reach_target<const D: usize>(
             || (inside_steps
                 && (trial.phi() - phi0 < tiny
                     || last_overshoot.is_some_and(|o: Overshoot| trial.phi() >= o.phi)));
-        let outcome = if p > aim.target && p < upper {
+        let outcome = if p > search.target && p < upper {
             msg::StepOutcome::Accepted
-        } else if p <= aim.target {
+        } else if p <= search.target {
             msg::StepOutcome::Below
         } else {
             msg::StepOutcome::Overshoot
@@ -122,7 +125,7 @@ pub fn reach_target<const D: usize>(
         // counters add up).
         let b_step = if newton && outcome == msg::StepOutcome::Below && p > 0.0 {
             trial.factorizations += 1;
-            bulk_step(ctx, &trial, aim.target * (1.0 + 0.5 * zeta))
+            bulk_step(ctx, &trial, search.target * (1.0 + 0.5 * zeta))
         } else {
             None
         };
@@ -131,16 +134,16 @@ pub fn reach_target<const D: usize>(
             &trial,
             StepLabel {
                 step,
-                phase: aim.phase,
-                target_index: aim.target_index,
-                pressure_target: aim.target,
+                phase: search.phase,
+                target_index: search.target_index,
+                pressure_target: search.target,
                 dphi,
                 outcome,
             },
         ))?;
         match outcome {
             msg::StepOutcome::Accepted => {
-                return Ok(Search::Accepted(Reached {
+                return Ok(SearchOutcome::Accepted(Acceptance {
                     accepted: trial,
                     last_overshoot: last_overshoot.map(|o| (o.phi, o.pressure)),
                     step,
@@ -169,7 +172,7 @@ pub fn reach_target<const D: usize>(
                         let cap = if o.same_network { 0.95 } else { 0.5 };
                         d.clamp(0.05 * gap, cap * gap)
                     }
-                    (Some(d), None) => d.min(4.0 * dphi.max(aim.dphi)),
+                    (Some(d), None) => d.min(4.0 * dphi.max(search.dphi)),
                     (None, Some(o)) => 0.5 * (o.phi - below.phi()),
                     // No B and no bracket (past a fold, P still below):
                     // grow the step until P overshoots.
@@ -183,7 +186,7 @@ pub fn reach_target<const D: usize>(
                     match last_overshoot {
                         // The bracket still holds: interpolate inside it.
                         Some(o) if o.phi > below.phi() => {
-                            dphi = regula_falsi(&below, (o.phi, o.pressure), aim.target, zeta)
+                            dphi = regula_falsi(&below, (o.phi, o.pressure), search.target, zeta)
                         }
                         // Compressed past the old overshoot and still below
                         // (the instability is path dependent): forget it and
@@ -198,7 +201,7 @@ pub fn reach_target<const D: usize>(
                 }
             }
             _ if finest => {
-                return Ok(Search::Jump {
+                return Ok(SearchOutcome::Jump {
                     below,
                     above: trial,
                     step,
@@ -217,7 +220,7 @@ pub fn reach_target<const D: usize>(
                 // (regula falsi across a jump of P shrinks it by only a few
                 // per cent a step).
                 dphi = if secant || (newton && same_network && below.pressure() > 0.0) {
-                    regula_falsi(&below, (trial.phi(), p), aim.target, zeta)
+                    regula_falsi(&below, (trial.phi(), p), search.target, zeta)
                 } else {
                     dphi * 0.5
                 };
@@ -225,7 +228,7 @@ pub fn reach_target<const D: usize>(
         }
     }
     Err(ProtocolError::TargetNotReached {
-        target: aim.target,
+        target: search.target,
         steps: ctx.params.protocol.max_steps_per_target,
     })
 }
@@ -233,7 +236,11 @@ pub fn reach_target<const D: usize>(
 /// The Newton step in phi towards pressure `aim_p` from a force-balanced
 /// state, from its bulk modulus (`dP/d ln phi = B` along the family); `None`
 /// when B is not positive (near a fold) or not finite.
-fn bulk_step<const D: usize>(ctx: &mut Context<'_, D>, t: &Trial<D>, aim_p: f64) -> Option<f64> {
+fn bulk_step<const D: usize>(
+    ctx: &mut Context<'_, D>,
+    t: &RelaxedState<D>,
+    aim_p: f64,
+) -> Option<f64> {
     let m = crate::elastic::analytic_moduli(&t.obs, t.packing.sim_box.volume(), &ctx.params.moduli);
     ctx.counters.factorizations += 1;
     let b = m.bulk;
@@ -249,7 +256,12 @@ fn bulk_step<const D: usize>(ctx: &mut Context<'_, D>, t: &Trial<D>, aim_p: f64)
 /// linear interpolation of `P(phi)` meets the middle of the acceptance window,
 /// kept inside 5 % .. 95 % of the bracket so it shrinks every step (a bracket
 /// across a jump of `P` then still closes onto the jump).
-fn regula_falsi<const D: usize>(below: &Trial<D>, over: (f64, f64), target: f64, zeta: f64) -> f64 {
+fn regula_falsi<const D: usize>(
+    below: &RelaxedState<D>,
+    over: (f64, f64),
+    target: f64,
+    zeta: f64,
+) -> f64 {
     let (pb, phib) = (below.pressure(), below.phi());
     let gap = over.0 - phib;
     let aim = target * (1.0 + 0.5 * zeta);

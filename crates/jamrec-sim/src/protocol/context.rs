@@ -3,7 +3,7 @@
 
 use std::time::{Duration, Instant};
 
-use super::{ProtocolError, ProtocolMode, RunParams, Trial};
+use super::{ProtocolError, ProtocolMode, RelaxedState, RunParams};
 use crate::elastic::{NewtonReport, NewtonStatus, newton_polish};
 use crate::energy::ForceField;
 use crate::minimize::{FireReport, MinimizerStatus, minimize, minimize_to_handoff};
@@ -65,7 +65,11 @@ impl<'a, const D: usize> Context<'a, D> {
     /// Minimizes `packing`, counts it and measures the result. `warm`: the
     /// packing is a force-balanced state changed a little (compressed, or
     /// its potential switched), so Newton's method is tried on it first.
-    pub fn relax(&mut self, packing: Packing<D>, warm: bool) -> Result<Trial<D>, ProtocolError> {
+    pub fn relax(
+        &mut self,
+        packing: Packing<D>,
+        warm: bool,
+    ) -> Result<RelaxedState<D>, ProtocolError> {
         match self.params.protocol.mode {
             ProtocolMode::Reference => self.relax_fire(packing),
             ProtocolMode::Newton => self.relax_newton(packing, warm),
@@ -111,7 +115,11 @@ impl<'a, const D: usize> Context<'a, D> {
     /// start; otherwise FIRE to the hand-off, Newton; if Newton fails there,
     /// FIRE on to its floor and Newton once more. A state Newton could not
     /// finish keeps FIRE's status, so the recording says what it is.
-    fn relax_newton(&mut self, packing: Packing<D>, warm: bool) -> Result<Trial<D>, ProtocolError> {
+    fn relax_newton(
+        &mut self,
+        packing: Packing<D>,
+        warm: bool,
+    ) -> Result<RelaxedState<D>, ProtocolError> {
         self.check_box(&packing)?;
         let t0 = Instant::now();
         self.counters.minimizations += 1;
@@ -176,14 +184,14 @@ impl<'a, const D: usize> Context<'a, D> {
         status: MinimizerStatus,
         (newton_steps, factorizations, evals0): (u32, u32, u64),
         t0: Instant,
-    ) -> Trial<D> {
+    ) -> RelaxedState<D> {
         let report = FireReport {
             status,
             iterations,
             energy: 0.0,
             mean_force_sq: 0.0,
         };
-        let mut t = Trial::measure(packing, report, &mut self.field);
+        let mut t = RelaxedState::measure(packing, report, &mut self.field);
         t.newton_steps = newton_steps;
         t.factorizations = factorizations;
         t.force_evaluations = self.counters.force_evaluations - evals0;
@@ -192,13 +200,13 @@ impl<'a, const D: usize> Context<'a, D> {
     }
 
     /// Reference mode: FIRE to its floor.
-    fn relax_fire(&mut self, mut packing: Packing<D>) -> Result<Trial<D>, ProtocolError> {
+    fn relax_fire(&mut self, mut packing: Packing<D>) -> Result<RelaxedState<D>, ProtocolError> {
         self.check_box(&packing)?;
         let t0 = Instant::now();
         let report: FireReport = minimize(&mut packing, &mut self.field, &self.params.fire);
         self.counters.minimizations += 1;
         self.count_fire(&report);
-        let mut t = Trial::measure(packing, report, &mut self.field);
+        let mut t = RelaxedState::measure(packing, report, &mut self.field);
         t.force_evaluations = report.iterations + 1;
         self.counters.minimize_time += t0.elapsed();
         Ok(t)
@@ -231,7 +239,7 @@ impl<const D: usize> Context<'_, D> {
     /// collapse such a state's contacts carry overlaps of a few ulps and their
     /// network is noise; treated as unjammed, the collapse and the re-jamming
     /// are bracketed as one change each.
-    pub fn bracket_network(&self, t: &Trial<D>) -> crate::energy::ContactNetwork {
+    pub fn bracket_network(&self, t: &RelaxedState<D>) -> crate::energy::ContactNetwork {
         if self.params.protocol.mode == ProtocolMode::Newton
             && !(t.balance.floor_ratio < UNJAMMED_FLOOR_RATIO)
         {
@@ -244,7 +252,7 @@ impl<const D: usize> Context<'_, D> {
     /// The `PackingState` message of `t`, with its soft spots.
     pub fn state_message(
         &mut self,
-        t: &Trial<D>,
+        t: &RelaxedState<D>,
         label: super::encode::StateLabel,
     ) -> crate::msg::PackingState {
         let t0 = Instant::now();
@@ -254,7 +262,11 @@ impl<const D: usize> Context<'_, D> {
     }
 
     /// Analytic moduli of a state (and the numerical G when requested).
-    pub fn moduli(&mut self, t: &Trial<D>, label: super::encode::StateLabel) -> crate::msg::Moduli {
+    pub fn moduli(
+        &mut self,
+        t: &RelaxedState<D>,
+        label: super::encode::StateLabel,
+    ) -> crate::msg::Moduli {
         let t0 = Instant::now();
         let m = crate::elastic::analytic_moduli(
             &t.obs,

@@ -1,6 +1,6 @@
 //! Conversions from simulation states to the typed messages of `schemas/`.
 
-use super::Trial;
+use super::RelaxedState;
 use crate::elastic::{ModuliResult, SoftSpots, SolverKind};
 use crate::minimize::MinimizerStatus;
 use crate::msg;
@@ -37,7 +37,7 @@ pub struct StepLabel {
 
 /// The `CompressionStep` message of one relaxed trial.
 #[must_use]
-pub fn step_message<const D: usize>(t: &Trial<D>, l: StepLabel) -> msg::CompressionStep {
+pub fn step_message<const D: usize>(t: &RelaxedState<D>, l: StepLabel) -> msg::CompressionStep {
     msg::CompressionStep {
         step: l.step,
         phase: l.phase as i32,
@@ -117,7 +117,7 @@ pub struct StateLabel {
 /// simulated (not wrapped), so a state read back restarts the trajectory
 /// exactly; wrap them with the Lees-Edwards rule for display.
 pub fn packing_state<const D: usize>(
-    t: &Trial<D>,
+    t: &RelaxedState<D>,
     label: StateLabel,
     soft: &SoftSpots,
 ) -> msg::PackingState {
@@ -168,7 +168,7 @@ pub fn packing_state<const D: usize>(
 
 /// The `Moduli` message.
 pub fn moduli<const D: usize>(
-    t: &Trial<D>,
+    t: &RelaxedState<D>,
     m: &ModuliResult,
     g_numeric: Option<(f64, bool)>,
     label: StateLabel,

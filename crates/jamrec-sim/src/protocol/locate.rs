@@ -7,10 +7,10 @@
 //! in closed form, a state read from a recording). The messages the
 //! refinement emits are counted, not kept.
 
-use super::bracket::Anchored;
 use super::context::{Context, Counters};
 use super::refine::{Refinement, refine_in_phi};
-use super::{InvalidParams, ProtocolError, ProtocolMode, RunParams, Trial};
+use super::state::LabeledState;
+use super::{InvalidParams, ProtocolError, ProtocolMode, RelaxedState, RunParams};
 use crate::energy::{ForceField, PowerLaw};
 use crate::record::NullSink;
 use crate::space::Packing;
@@ -19,9 +19,9 @@ use crate::space::Packing;
 #[derive(Clone, Debug)]
 pub struct LocatedChange<const D: usize> {
     /// The last state on the starting state's network.
-    pub lower: Trial<D>,
+    pub lower: RelaxedState<D>,
     /// The first state on another network.
-    pub upper: Trial<D>,
+    pub upper: RelaxedState<D>,
     /// How the refinement went (trials, widths, the event).
     pub refinement: Refinement,
     /// Work done (minimizations, Newton steps, factorizations).
@@ -79,16 +79,16 @@ pub fn locate_change<const D: usize>(
     if ctx.bracket_network(&upper) == ctx.bracket_network(&lower) {
         return Ok(None);
     }
-    let anchor = |trial: Trial<D>| Anchored {
-        trial,
+    let label = |trial: RelaxedState<D>| LabeledState {
+        state: trial,
         target: 0.0,
         step: 0,
     };
-    let (mut a, mut b) = (anchor(lower), anchor(upper));
+    let (mut a, mut b) = (label(lower), label(upper));
     let refinement = refine_in_phi(&mut ctx, &mut a, &mut b, 0)?;
     Ok(Some(LocatedChange {
-        lower: a.trial,
-        upper: b.trial,
+        lower: a.state,
+        upper: b.state,
         refinement,
         counters: ctx.counters,
     }))

@@ -12,7 +12,7 @@ mod params;
 mod refine;
 mod resume;
 mod run;
-mod trial;
+mod state;
 
 pub use context::Counters;
 pub use encode::packing_from_state;
@@ -23,4 +23,4 @@ pub use params::{ProtocolMode, ProtocolParams, RunParams};
 pub use refine::{Event, REFINE_ULPS, Refinement};
 pub use resume::{ResumePoint, resume_point};
 pub use run::{RunSummary, StateRow, resume_trajectory, run_trajectory};
-pub use trial::Trial;
+pub use state::{LabeledState, RelaxedState};

@@ -43,10 +43,10 @@
 //! Every trial is emitted as a compression step (phase `Bracket`, outcome
 //! `Below` on `a`'s side, `Overshoot` on the other).
 
-use super::bracket::Anchored;
 use super::context::Context;
 use super::encode::{StepLabel, displacements, max_norm_backbone, step_message};
-use super::{ProtocolError, Trial};
+use super::state::LabeledState;
+use super::{ProtocolError, RelaxedState};
 use crate::elastic::{FoldPush, NewtonStatus};
 use crate::msg;
 
@@ -127,23 +127,23 @@ pub const REFINE_MAX_RESTARTS: u32 = 2;
 /// trials run; each is emitted as a compression step.
 pub fn escape<const D: usize>(
     ctx: &mut Context<'_, D>,
-    from: &Anchored<D>,
-    hi: &Anchored<D>,
+    from: &LabeledState<D>,
+    hi: &LabeledState<D>,
     target_index: u32,
     left: &dyn Fn(&crate::energy::ContactNetwork) -> bool,
     fold: bool,
-) -> Result<(Option<Anchored<D>>, u32), ProtocolError> {
-    let phi0 = from.trial.phi();
+) -> Result<(Option<LabeledState<D>>, u32), ProtocolError> {
+    let phi0 = from.state.phi();
     let mut step = ESCAPE_FIRST_STEP;
     let mut trials = 0;
     let push = if fold {
-        fold_push_of(ctx, &from.trial)
+        fold_push_of(ctx, &from.state)
     } else {
         None
     };
-    while phi0 * (1.0 + step) < hi.trial.phi() {
+    while phi0 * (1.0 + step) < hi.state.phi() {
         let phi = phi0 * (1.0 + step);
-        let mut trial = ctx.relax(start_past(&from.trial, phi, push.as_ref()), false)?;
+        let mut trial = ctx.relax(start_past(&from.state, phi, push.as_ref()), false)?;
         // The push's factorization counts with the first trial.
         trial.factorizations += u32::from(fold && trials == 0);
         let clock = ctx.next_step();
@@ -161,8 +161,8 @@ pub fn escape<const D: usize>(
         )?;
         trials += 1;
         if away {
-            let upper = Anchored {
-                trial,
+            let upper = LabeledState {
+                state: trial,
                 target: hi.target,
                 step: clock,
             };
@@ -176,7 +176,7 @@ pub fn escape<const D: usize>(
 /// The start of a relaxation at `phi` past the event above `from`: `from`
 /// compressed affinely, pushed along its soft mode past a fold.
 fn start_past<const D: usize>(
-    from: &Trial<D>,
+    from: &RelaxedState<D>,
     phi: f64,
     push: Option<&FoldPush<D>>,
 ) -> crate::space::Packing<D> {
@@ -194,7 +194,10 @@ fn start_past<const D: usize>(
 /// its factorization is counted in the run's counters here and with the
 /// trial it starts by the caller (`trial.factorizations += 1`), so that a
 /// resumed run counts the same.
-fn fold_push_of<const D: usize>(ctx: &mut Context<'_, D>, from: &Trial<D>) -> Option<FoldPush<D>> {
+fn fold_push_of<const D: usize>(
+    ctx: &mut Context<'_, D>,
+    from: &RelaxedState<D>,
+) -> Option<FoldPush<D>> {
     ctx.counters.factorizations += 1;
     crate::elastic::fold_push(&from.packing, &from.obs)
 }
@@ -203,7 +206,7 @@ fn fold_push_of<const D: usize>(ctx: &mut Context<'_, D>, from: &Trial<D>) -> Op
 /// positive definite. A state without a backbone (unjammed) has nothing to
 /// be unstable. The one Cholesky factorization is counted with `trial`, so
 /// that the step message carries it and a resumed run counts the same.
-fn check_stable<const D: usize>(ctx: &mut Context<'_, D>, trial: &mut Trial<D>) -> bool {
+fn check_stable<const D: usize>(ctx: &mut Context<'_, D>, trial: &mut RelaxedState<D>) -> bool {
     ctx.counters.factorizations += 1;
     trial.factorizations += 1;
     let bb = crate::elastic::Backbone::new(&trial.obs, trial.packing.sim_box.volume());
@@ -213,37 +216,37 @@ fn check_stable<const D: usize>(ctx: &mut Context<'_, D>, trial: &mut Trial<D>) 
     }
 }
 
-fn record<const D: usize>(out: &mut Refinement, a: &Anchored<D>, b: &Anchored<D>) {
+fn record<const D: usize>(out: &mut Refinement, a: &LabeledState<D>, b: &LabeledState<D>) {
     out.phi_widths
-        .push((b.trial.phi() - a.trial.phi()) / a.trial.phi());
+        .push((b.state.phi() - a.state.phi()) / a.state.phi());
     out.p_widths
-        .push((b.trial.pressure() - a.trial.pressure()) / a.trial.pressure());
-    let (_, nonaffine) = displacements(&a.trial.packing, &b.trial.packing);
+        .push((b.state.pressure() - a.state.pressure()) / a.state.pressure());
+    let (_, nonaffine) = displacements(&a.state.packing, &b.state.packing);
     out.displacements.push(max_norm_backbone(
         &nonaffine,
-        &a.trial.obs.rattler,
-        &b.trial.obs.rattler,
+        &a.state.obs.rattler,
+        &b.state.obs.rattler,
     ));
 }
 
 /// Narrows `[a, b]` in place (see the module docs).
 pub fn refine_in_phi<const D: usize>(
     ctx: &mut Context<'_, D>,
-    a: &mut Anchored<D>,
-    b: &mut Anchored<D>,
+    a: &mut LabeledState<D>,
+    b: &mut LabeledState<D>,
     target_index: u32,
 ) -> Result<Refinement, ProtocolError> {
-    let net_a = ctx.bracket_network(&a.trial);
+    let net_a = ctx.bracket_network(&a.state);
     let mut out = Refinement::default();
     record(&mut out, a, b);
     let ulps = REFINE_ULPS * f64::EPSILON;
     // Upper bound in phi: Newton on `N_a` is known to fail there (or `b`).
-    let mut phi_hi = b.trial.phi();
+    let mut phi_hi = b.state.phi();
     // The event predicted from `a` and a's tangent, recomputed when `a` moves
     // (one factorization, counted with the next trial).
     let mut tangent: Option<Option<crate::elastic::NextEvent<D>>> = None;
     // The Newton trial at `phi_hi`, when it converged (on another network).
-    let mut upper: Option<Anchored<D>> = None;
+    let mut upper: Option<LabeledState<D>> = None;
     let mut restarts = 0u32;
     // Predicted trials from the current `a` (past the root, then before it).
     let mut tries = 0u8;
@@ -265,16 +268,16 @@ pub fn refine_in_phi<const D: usize>(
     // is the tangent's direction.
     let mut hi_failed = false;
     loop {
-        while phi_hi - a.trial.phi() > ulps * a.trial.phi() {
+        while phi_hi - a.state.phi() > ulps * a.state.phi() {
             if out.steps >= REFINE_MAX_STEPS {
                 out.capped = true;
                 break;
             }
-            let pa = a.trial.phi();
+            let pa = a.state.phi();
             let w = phi_hi - pa;
             let fresh = tangent.is_none();
             let next = tangent.get_or_insert_with(|| {
-                crate::elastic::next_event(&a.trial.packing, &mut ctx.field, &a.trial.obs)
+                crate::elastic::next_event(&a.state.packing, &mut ctx.field, &a.state.obs)
             });
             if fresh {
                 ctx.counters.factorizations += 1;
@@ -339,9 +342,9 @@ pub fn refine_in_phi<const D: usize>(
             // Predictor: affine compression plus the family's non-affine
             // response; Newton corrects it.
             let mut q = match next.as_ref() {
-                Some(e) => crate::elastic::predictor(&a.trial.packing, &e.nonaffine, phi),
+                Some(e) => crate::elastic::predictor(&a.state.packing, &e.nonaffine, phi),
                 None => {
-                    let mut q = a.trial.packing.clone();
+                    let mut q = a.state.packing.clone();
                     q.scale_to_phi(phi);
                     q
                 }
@@ -359,7 +362,7 @@ pub fn refine_in_phi<const D: usize>(
                 energy: 0.0,
                 mean_force_sq: 0.0,
             };
-            let mut trial = Trial::measure(q, report, &mut ctx.field);
+            let mut trial = RelaxedState::measure(q, report, &mut ctx.field);
             trial.newton_steps = r.steps;
             // A fresh prediction's factorization counts with the trial.
             trial.factorizations = r.factorizations + u32::from(fresh);
@@ -376,8 +379,8 @@ pub fn refine_in_phi<const D: usize>(
             let step = ctx.next_step();
             emit_trial(ctx, &trial, step, target_index, a.target, phi - pa, on_a)?;
             if on_a {
-                *a = Anchored {
-                    trial,
+                *a = LabeledState {
+                    state: trial,
                     target: a.target,
                     step,
                 };
@@ -393,8 +396,8 @@ pub fn refine_in_phi<const D: usize>(
                 // A point change's upper end if nothing closer to a turns
                 // up; an unstable state is relaxed in full below, and the
                 // change is a jump.
-                upper = point.then(|| Anchored {
-                    trial,
+                upper = point.then(|| LabeledState {
+                    state: trial,
                     target: b.target,
                     step,
                 });
@@ -407,13 +410,13 @@ pub fn refine_in_phi<const D: usize>(
         }
         // The state just past the event: relaxed in full from a's state,
         // pushed along its soft mode past a fold.
-        if phi_hi < b.trial.phi() {
+        if phi_hi < b.state.phi() {
             let push = if hi_failed {
-                fold_push_of(ctx, &a.trial)
+                fold_push_of(ctx, &a.state)
             } else {
                 None
             };
-            let mut trial = ctx.relax(start_past(&a.trial, phi_hi, push.as_ref()), false)?;
+            let mut trial = ctx.relax(start_past(&a.state, phi_hi, push.as_ref()), false)?;
             trial.factorizations += u32::from(hi_failed);
             let step = ctx.next_step();
             let on_a = ctx.bracket_network(&trial) == net_a;
@@ -424,7 +427,7 @@ pub fn refine_in_phi<const D: usize>(
                 step,
                 target_index,
                 b.target,
-                phi_hi - a.trial.phi(),
+                phi_hi - a.state.phi(),
                 on_a,
             )?;
             out.steps += 1;
@@ -434,8 +437,8 @@ pub fn refine_in_phi<const D: usize>(
                 // REFINE_MAX_RESTARTS of these it is FIRE stuck on a marginal
                 // state at a fold (Newton fails on the softened Hessian) or a
                 // new contact flickering at the rounding level: step past.
-                *a = Anchored {
-                    trial,
+                *a = LabeledState {
+                    state: trial,
                     target: a.target,
                     step,
                 };
@@ -455,7 +458,7 @@ pub fn refine_in_phi<const D: usize>(
                     break;
                 }
                 restarts += 1;
-                phi_hi = b.trial.phi();
+                phi_hi = b.state.phi();
                 hi_failed = false;
                 gallop = Some(0);
                 continue;
@@ -464,8 +467,8 @@ pub fn refine_in_phi<const D: usize>(
                 // Each end keeps its own target label: equal targets on both
                 // ends mark a bracket that ended on a jump over the window
                 // (the replay's criterion), which this is not.
-                let relaxed = Anchored {
-                    trial,
+                let relaxed = LabeledState {
+                    state: trial,
                     target: b.target,
                     step,
                 };
@@ -491,7 +494,7 @@ pub fn refine_in_phi<const D: usize>(
         break;
     }
     record(&mut out, a, b);
-    out.event = Some(classify_event(&net_a, &ctx.bracket_network(&b.trial)));
+    out.event = Some(classify_event(&net_a, &ctx.bracket_network(&b.state)));
     Ok(out)
 }
 
@@ -511,34 +514,34 @@ pub const UNJAMMED_MAX_STEPS: u32 = 64;
 /// compression step (`Below`: still unjammed).
 pub fn bisect_in_phi<const D: usize>(
     ctx: &mut Context<'_, D>,
-    a: &mut Anchored<D>,
-    b: &mut Anchored<D>,
+    a: &mut LabeledState<D>,
+    b: &mut LabeledState<D>,
     target_index: u32,
     p_resolved: f64,
 ) -> Result<(u32, bool), ProtocolError> {
-    let net_a = ctx.bracket_network(&a.trial);
+    let net_a = ctx.bracket_network(&a.state);
     let mut steps = 0;
-    while b.trial.phi() - a.trial.phi() > REFINE_ULPS * f64::EPSILON * a.trial.phi()
-        && b.trial.pressure() > p_resolved
+    while b.state.phi() - a.state.phi() > REFINE_ULPS * f64::EPSILON * a.state.phi()
+        && b.state.pressure() > p_resolved
     {
         if steps >= UNJAMMED_MAX_STEPS {
             return Ok((steps, true));
         }
-        let phi = 0.5 * (a.trial.phi() + b.trial.phi());
-        if !(phi > a.trial.phi() && phi < b.trial.phi()) {
+        let phi = 0.5 * (a.state.phi() + b.state.phi());
+        if !(phi > a.state.phi() && phi < b.state.phi()) {
             break;
         }
-        let mut packing = a.trial.packing.clone();
+        let mut packing = a.state.packing.clone();
         packing.scale_to_phi(phi);
         let trial = ctx.relax(packing, false)?;
         let step = ctx.next_step();
         let on_a = ctx.bracket_network(&trial) == net_a;
-        let dphi = phi - a.trial.phi();
+        let dphi = phi - a.state.phi();
         let target = if on_a { a.target } else { b.target };
         emit_trial(ctx, &trial, step, target_index, target, dphi, on_a)?;
         steps += 1;
-        let next = Anchored {
-            trial,
+        let next = LabeledState {
+            state: trial,
             target,
             step,
         };
@@ -559,7 +562,7 @@ fn inverse_norm_sq<const D: usize>(u: &[crate::space::Vector<D>]) -> f64 {
 /// Emits one refinement trial as a compression step.
 fn emit_trial<const D: usize>(
     ctx: &mut Context<'_, D>,
-    trial: &Trial<D>,
+    trial: &RelaxedState<D>,
     step: u64,
     target_index: u32,
     target: f64,

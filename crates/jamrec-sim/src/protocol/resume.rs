@@ -11,10 +11,10 @@
 //! because nothing else is history dependent: the neighbour list is rebuilt at
 //! every change of the box, i.e. at the start of every minimization.
 
-use super::bracket::Anchored;
 use super::context::Counters;
 use super::run::StateRow;
-use super::{InvalidParams, ProtocolError, ResumeError, RunParams, Trial};
+use super::state::LabeledState;
+use super::{InvalidParams, ProtocolError, RelaxedState, ResumeError, RunParams};
 use crate::energy::{ForceField, PowerLaw};
 use crate::minimize::{FireReport, MinimizerStatus};
 use crate::msg;
@@ -28,7 +28,7 @@ pub struct ResumePoint<const D: usize> {
     /// Ladder index of the state resumed from.
     pub k: usize,
     /// The accepted state `k`.
-    pub state: Anchored<D>,
+    pub state: LabeledState<D>,
     /// Secant slope for the next target.
     pub slope: Option<f64>,
     /// Counters up to here (timings zero).
@@ -204,7 +204,7 @@ pub fn resume_point<const D: usize>(
         energy: s.energy,
         mean_force_sq: s.mean_force_sq,
     };
-    let trial = Trial::measure(packing, report, &mut field);
+    let trial = RelaxedState::measure(packing, report, &mut field);
     if trial.pressure().to_bits() != s.pressure.to_bits() {
         return Err(ResumeError::PressureNotReproduced {
             state: k,
@@ -222,8 +222,8 @@ pub fn resume_point<const D: usize>(
     Ok(ResumePoint {
         prefix: messages[..end].to_vec(),
         k,
-        state: Anchored {
-            trial,
+        state: LabeledState {
+            state: trial,
             target: s.pressure_target,
             step: s.step,
         },

@@ -14,12 +14,15 @@ use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 use rand::SeedableRng;
 
-use super::bracket::{Anchored, bracket_interval};
-use super::compress::{Aim, Reached, Search, predicted_dphi, reach_target, secant};
+use super::bracket::bracket_interval;
+use super::compress::{
+    Acceptance, SearchOutcome, TargetSearch, predicted_dphi, reach_target, secant,
+};
 use super::context::{Context, Counters};
 use super::encode::{StateLabel, StepLabel, displacement_field, step_message};
 use super::resume::ResumePoint;
-use super::{InvalidParams, ProtocolError, RunParams, Trial};
+use super::state::LabeledState;
+use super::{InvalidParams, ProtocolError, RelaxedState, RunParams};
 use crate::energy::{ForceField, PowerLaw};
 use crate::msg;
 use crate::record::Sink;
@@ -212,7 +215,7 @@ fn run_inner<const D: usize>(
 
 fn relaxed_step<const D: usize>(
     ctx: &mut Context<'_, D>,
-    t: &Trial<D>,
+    t: &RelaxedState<D>,
     phase: msg::Phase,
 ) -> Result<u64, ProtocolError> {
     let step = ctx.next_step();
@@ -232,14 +235,14 @@ fn relaxed_step<const D: usize>(
 
 /// The accepted state of a search: on a jump over the window, the state above
 /// it, flagged.
-fn accept<const D: usize>(s: Search<D>) -> (Reached<D>, bool) {
+fn accept<const D: usize>(s: SearchOutcome<D>) -> (Acceptance<D>, bool) {
     match s {
-        Search::Accepted(r) => (r, false),
-        Search::Jump { below, above, step } => {
+        SearchOutcome::Accepted(r) => (r, false),
+        SearchOutcome::Jump { below, above, step } => {
             let o = Some((above.phi(), above.pressure()));
             let _ = below;
             (
-                Reached {
+                Acceptance {
                     accepted: above,
                     last_overshoot: o,
                     step,
@@ -264,7 +267,7 @@ fn ladder<const D: usize>(
     if let Some(point) = resume {
         let ResumePoint {
             k,
-            state,
+            state: resumed,
             slope,
             rows,
             n_changes,
@@ -272,13 +275,13 @@ fn ladder<const D: usize>(
         } = point;
         *out.0 = rows;
         *out.1 = n_changes;
-        let current = state.trial.clone();
+        let current = resumed.state.clone();
         return ladder_from(
             ctx,
             targets,
             k + 1,
             current,
-            Some(Below::Ladder(state)),
+            Some(Below::Ladder(resumed)),
             slope,
             out,
             0.0,
@@ -296,15 +299,15 @@ fn ladder<const D: usize>(
     relaxed_step(ctx, &current, first_phase)?;
     let slope: Option<f64> = None;
     let mut first_dphi = p.dphi_initial;
-    let mut switched: Option<Anchored<D>> = None;
+    let mut switched: Option<LabeledState<D>> = None;
     if seeded {
-        let aim = Aim {
+        let search = TargetSearch {
             target: p.seed_pressure,
             dphi: p.dphi_initial,
             phase: msg::Phase::Seed,
             target_index: 0,
         };
-        let (r, _) = accept(reach_target(ctx, &current, aim)?);
+        let (r, _) = accept(reach_target(ctx, &current, search)?);
         // The seed state (alpha = 2) with its moduli.
         let seed_label = StateLabel {
             state_index: 0,
@@ -334,8 +337,8 @@ fn ladder<const D: usize>(
             pressure_target: current.pressure(),
         };
         emit_state_with_moduli(ctx, &current, switch_label)?;
-        switched = Some(Anchored {
-            trial: current.clone(),
+        switched = Some(LabeledState {
+            state: current.clone(),
             target: current.pressure(),
             step,
         });
@@ -373,7 +376,7 @@ fn ladder<const D: usize>(
 /// switched state's: no ladder bookkeeping).
 fn emit_state_with_moduli<const D: usize>(
     ctx: &mut Context<'_, D>,
-    t: &Trial<D>,
+    t: &RelaxedState<D>,
     label: StateLabel,
 ) -> Result<(), ProtocolError> {
     let state = ctx.state_message(t, label);
@@ -385,11 +388,11 @@ fn emit_state_with_moduli<const D: usize>(
 /// What lies below the next ladder state.
 enum Below<const D: usize> {
     /// The previous ladder state.
-    Ladder(Anchored<D>),
+    Ladder(LabeledState<D>),
     /// The alpha > 2 trajectory's switched state, below the first target:
     /// its changes to the first ladder state are bracketed (from and to
     /// state index 0), with no displacement field.
-    Switched(Anchored<D>),
+    Switched(LabeledState<D>),
 }
 
 /// The ladder from target `start` on, given the state before it.
@@ -398,7 +401,7 @@ fn ladder_from<const D: usize>(
     ctx: &mut Context<'_, D>,
     targets: &[f64],
     start: usize,
-    mut current: Trial<D>,
+    mut current: RelaxedState<D>,
     mut prev: Option<Below<D>>,
     mut slope: Option<f64>,
     (rows, n_changes): Recorded<'_>,
@@ -423,13 +426,13 @@ fn ladder_from<const D: usize>(
                 1e-3 * current.phi(),
             )
         };
-        let aim = Aim {
+        let search = TargetSearch {
             target,
             dphi,
             phase: msg::Phase::Ladder,
             target_index: k as u32,
         };
-        let (r, window_missed) = accept(reach_target(ctx, &current, aim)?);
+        let (r, window_missed) = accept(reach_target(ctx, &current, search)?);
         let label = StateLabel {
             state_index: k as u64,
             step: r.step,
@@ -457,42 +460,42 @@ fn ladder_from<const D: usize>(
             window_missed,
         });
         ctx.emit(moduli)?;
-        let here = Anchored {
-            trial: r.accepted,
+        let here = LabeledState {
+            state: r.accepted,
             target,
             step: r.step,
         };
         let mut changes_below = 0;
         if let Some(Below::Ladder(prev)) = &prev {
             ctx.emit(displacement_field(
-                &prev.trial.packing,
-                &here.trial.packing,
+                &prev.state.packing,
+                &here.state.packing,
                 k as u64 - 1,
                 k as u64,
             ))?;
-            if p.bracket_changes && prev.trial.network() != here.trial.network() {
+            if p.bracket_changes && prev.state.network() != here.state.network() {
                 changes_below =
                     bracket_interval(ctx, prev, &here, k as u64 - 1, k as u64, n_changes)?;
             }
             slope = secant(
-                (prev.trial.phi(), prev.trial.pressure()),
-                (here.trial.phi(), here.trial.pressure()),
+                (prev.state.phi(), prev.state.pressure()),
+                (here.state.phi(), here.state.pressure()),
             );
         } else {
             if let Some(Below::Switched(sw)) = &prev {
-                if p.bracket_changes && sw.trial.network() != here.trial.network() {
+                if p.bracket_changes && sw.state.network() != here.state.network() {
                     changes_below = bracket_interval(ctx, sw, &here, 0, 0, n_changes)?;
                 }
             }
             slope = r
                 .last_overshoot
-                .and_then(|o| secant((here.trial.phi(), here.trial.pressure()), o));
+                .and_then(|o| secant((here.state.phi(), here.state.pressure()), o));
         }
         if let Some(row) = rows.last_mut() {
             row.changes_below = changes_below;
         }
         ctx.flush()?;
-        current = here.trial.clone();
+        current = here.state.clone();
         prev = Some(Below::Ladder(here));
     }
     Ok(())

@@ -1,13 +1,17 @@
-//! A minimized packing with its measurements.
+//! The states the protocol handles: a minimized packing with its
+//! measurements ([`RelaxedState`]), and the same with the labels it is
+//! recorded under ([`LabeledState`]).
 
 use crate::elastic::{ForceBalance, force_balance};
 use crate::energy::{ContactNetwork, ForceField, Observables};
 use crate::minimize::FireReport;
 use crate::space::{Packing, Vector};
 
-/// A packing after a minimization, measured.
+/// A packing after a minimization (FIRE, Newton's method or both), measured:
+/// what every relaxation of the protocol returns, whether the state is then
+/// accepted, rejected as an overshoot or kept as a bracket end.
 #[derive(Clone, Debug)]
-pub struct Trial<const D: usize> {
+pub struct RelaxedState<const D: usize> {
     /// The minimized packing.
     pub packing: Packing<D>,
     /// Its observables.
@@ -25,7 +29,7 @@ pub struct Trial<const D: usize> {
     pub force_evaluations: u64,
 }
 
-impl<const D: usize> Trial<D> {
+impl<const D: usize> RelaxedState<D> {
     /// Measures a minimized packing.
     #[must_use]
     pub fn measure(packing: Packing<D>, report: FireReport, field: &mut ForceField<D>) -> Self {
@@ -67,4 +71,21 @@ impl<const D: usize> Trial<D> {
     pub fn network(&self) -> ContactNetwork {
         self.obs.network()
     }
+}
+
+/// A relaxed state with the labels its messages carry: the target pressure
+/// it was reached for and the step clock of the step that produced it. The
+/// ladder's accepted states, the state a run resumes from and the ends of a
+/// bracket are labeled states (an end moved in phi by the refinement keeps
+/// the target of the end it replaces; a change located on its own, by
+/// [`locate_change`](super::locate_change), labels its ends with target and
+/// step 0).
+#[derive(Clone, Debug)]
+pub struct LabeledState<const D: usize> {
+    /// The state.
+    pub state: RelaxedState<D>,
+    /// The target pressure it was reached for.
+    pub target: f64,
+    /// The step clock of the step that produced it.
+    pub step: u64,
 }
