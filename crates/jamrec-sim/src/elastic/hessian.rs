@@ -91,7 +91,7 @@ pub enum HessianError {
     Assembly(CreationError),
     /// Cholesky met a non-positive pivot: a saddle or an extra zero mode.
     #[error(
-        "the pinned backbone Hessian is not positive definite (non-positive pivot at unknown {pivot})"
+        "the pinned backbone Hessian is not positive definite (pivot {pivot} of its factorization is not positive)"
     )]
     NotPositiveDefinite {
         /// Index of the unknown (in the factorization's ordering) whose
