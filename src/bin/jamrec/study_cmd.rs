@@ -137,8 +137,13 @@ fn model_secs(p: &RunParams) -> f64 {
     per_ladder * decades * f64::from(p.protocol.per_decade) / 10.0
 }
 
+/// Per `(dim, n, alpha_milli)`: trajectories, those done, the model's
+/// estimate of seconds per trajectory, and the measured wall seconds of
+/// those done.
+type PlanGroups = BTreeMap<(usize, usize, i64), (usize, usize, f64, Vec<f64>)>;
+
 fn plan(jobs: &[Job], shard: Option<Shard>) -> String {
-    let mut groups: BTreeMap<(usize, usize, i64), (usize, usize, f64, Vec<f64>)> = BTreeMap::new();
+    let mut groups = PlanGroups::new();
     for j in jobs {
         let key = (
             j.params.dim,
@@ -149,12 +154,11 @@ fn plan(jobs: &[Job], shard: Option<Shard>) -> String {
         e.0 += 1;
         if status(j) == Status::Done {
             e.1 += 1;
-            if let Ok(r) = read_recording(&j.path) {
-                if let Some(Message::End(end)) = r.messages.last() {
-                    if end.wall_secs > 0.0 {
-                        e.3.push(end.wall_secs);
-                    }
-                }
+            if let Ok(r) = read_recording(&j.path)
+                && let Some(Message::End(end)) = r.messages.last()
+                && end.wall_secs > 0.0
+            {
+                e.3.push(end.wall_secs);
             }
         }
         e.2 = model_secs(&j.params);

@@ -27,7 +27,7 @@ impl RecordingRows {
         let mut rows = Self::default();
         for m in messages {
             match m {
-                Message::Step(s) => rows.steps.push(s.clone()),
+                Message::Step(s) => rows.steps.push(*s),
                 Message::State(s) if s.phase == ladder => rows.states.push(msg::PackingState {
                     contact_i: Vec::new(),
                     contact_j: Vec::new(),

@@ -295,6 +295,9 @@ fn changes_table(members: &[&ArchiveInput<'_>]) -> Table {
     t
 }
 
+/// One optional number of a fitted family.
+type FamilyValue = fn(&FittedFamily) -> Option<f64>;
+
 fn families_table(members: &[&ArchiveInput<'_>]) -> Table {
     let fits: Vec<(&str, &FittedFamily)> = members
         .iter()
@@ -304,7 +307,7 @@ fn families_table(members: &[&ArchiveInput<'_>]) -> Table {
         })
         .collect();
     let fin = |x: f64| x.is_finite().then_some(x);
-    let col = |get: &dyn Fn(&FittedFamily) -> Option<f64>| -> Vec<Option<f64>> {
+    let col = |get: FamilyValue| -> Vec<Option<f64>> {
         fits.iter().map(|(_, f)| get(f).and_then(fin)).collect()
     };
     let mut t = Table::default();
@@ -325,20 +328,19 @@ fn families_table(members: &[&ArchiveInput<'_>]) -> Table {
         fits.iter().map(|(_, f)| f.excess_contacts).collect(),
     );
     // In name order, as the columns of this table always were.
-    let g = |f: &FittedFamily| f.g;
-    let columns: [(&str, &dyn Fn(&FittedFamily) -> Option<f64>); 12] = [
-        ("a", &|f| g(f).map(|x| x.a)),
-        ("a_affine", &|f| f.g_affine.map(|x| x.a)),
-        ("a_nonaffine", &|f| f.g_nonaffine.map(|x| x.a)),
-        ("b", &|f| g(f).map(|x| x.b)),
-        ("b_affine", &|f| f.g_affine.map(|x| x.b)),
-        ("b_nonaffine", &|f| f.g_nonaffine.map(|x| x.b)),
-        ("g0", &|f| f.g0),
-        ("p0", &|f| f.p0),
-        ("pressure_max", &|f| Some(f.pressure_max)),
-        ("pressure_min", &|f| Some(f.pressure_min)),
-        ("sigma_a", &|f| g(f).map(|x| x.sigma_a)),
-        ("sigma_b", &|f| g(f).map(|x| x.sigma_b)),
+    let columns: [(&str, FamilyValue); 12] = [
+        ("a", |f| f.g.map(|x| x.a)),
+        ("a_affine", |f| f.g_affine.map(|x| x.a)),
+        ("a_nonaffine", |f| f.g_nonaffine.map(|x| x.a)),
+        ("b", |f| f.g.map(|x| x.b)),
+        ("b_affine", |f| f.g_affine.map(|x| x.b)),
+        ("b_nonaffine", |f| f.g_nonaffine.map(|x| x.b)),
+        ("g0", |f| f.g0),
+        ("p0", |f| f.p0),
+        ("pressure_max", |f| Some(f.pressure_max)),
+        ("pressure_min", |f| Some(f.pressure_min)),
+        ("sigma_a", |f| f.g.map(|x| x.sigma_a)),
+        ("sigma_b", |f| f.g.map(|x| x.sigma_b)),
     ];
     for (name, get) in columns {
         t.opt_f64(name, col(get));

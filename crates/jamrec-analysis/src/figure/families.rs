@@ -194,9 +194,6 @@ fn coefficient_histograms(
     Some(Spec::new(name, title, caption, panels).cols(cols))
 }
 
-/// Histograms of several groups' values on common bins, each group's bar a
-/// slice of the bin.
-
 /// 3. The collapse `(G/G_0)(P/P_0)^(-(alpha-3/2)/(alpha-1))` vs `P/P_0` of
 ///    every family with `A, B > 0`, with the master curve.
 pub(super) fn collapse(ctx: &FigureInputs<'_>) -> Option<Spec> {

@@ -173,6 +173,8 @@ fn palette(i: usize) -> Rgb {
     Rgb(r, g, b)
 }
 
+/// Histograms of several groups' values on common bins, each group's bar a
+/// slice of the bin.
 fn dodged_histograms(ctx: &FigureInputs<'_>, values: &[(&GroupKey, Vec<f64>)]) -> Vec<Hist> {
     let all: Vec<f64> = values.iter().flat_map(|(_, v)| v.iter().copied()).collect();
     let (lo, hi) = minmax(&all);

@@ -59,10 +59,10 @@ pub(super) fn snapshot_change_figure(ctx: &FigureInputs<'_>) -> Option<Spec> {
     // point change, N near 32, then the first.
     let mut best: Option<(&FigureRun<'_>, &SnapshotChange)> = None;
     for r in ctx.runs {
-        if let Some(c) = r.snapshot {
-            if best.is_none_or(|b| c.rank < b.1.rank) {
-                best = Some((r, c));
-            }
+        if let Some(c) = r.snapshot
+            && best.is_none_or(|b| c.rank < b.1.rank)
+        {
+            best = Some((r, c));
         }
     }
     let (r, snap) = best?;

@@ -185,10 +185,10 @@ impl Sink for McapSink {
         }
         let r = self.writer()?.write_to_known_channel(&header, &data);
         r.map_err(|e| self.mcap_err(e))?;
-        if let Some(secs) = self.options.flush_secs {
-            if self.last_flush.elapsed().as_secs_f64() > secs {
-                self.flush()?;
-            }
+        if let Some(secs) = self.options.flush_secs
+            && self.last_flush.elapsed().as_secs_f64() > secs
+        {
+            self.flush()?;
         }
         Ok(())
     }

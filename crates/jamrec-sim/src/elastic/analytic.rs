@@ -121,21 +121,21 @@ pub fn analytic_moduli<const D: usize>(
         },
         Err(e) => note = format!("sparse matrix assembly failed ({e:?}); "),
     }
-    if solution.is_none() {
-        if let Ok(a) = SparseColMat::<usize, f64>::try_new_from_triplets(dim, dim, &full) {
-            match a.sp_lu() {
-                Ok(lu) => {
-                    let u = lu.solve(&rhs);
-                    let res = relative_residual(&a, &u, &rhs);
-                    if res.is_finite() && res < params.lu_residual_max {
-                        note.push_str(&format!("used sparse LU (relative residual {res:.1e})"));
-                        solution = Some((u, SolverKind::Lu));
-                    } else {
-                        note.push_str(&format!("sparse LU residual {res:.1e} too large; "));
-                    }
+    if solution.is_none()
+        && let Ok(a) = SparseColMat::<usize, f64>::try_new_from_triplets(dim, dim, &full)
+    {
+        match a.sp_lu() {
+            Ok(lu) => {
+                let u = lu.solve(&rhs);
+                let res = relative_residual(&a, &u, &rhs);
+                if res.is_finite() && res < params.lu_residual_max {
+                    note.push_str(&format!("used sparse LU (relative residual {res:.1e})"));
+                    solution = Some((u, SolverKind::Lu));
+                } else {
+                    note.push_str(&format!("sparse LU residual {res:.1e} too large; "));
                 }
-                Err(e) => note.push_str(&format!("sparse LU failed ({e:?}); ")),
             }
+            Err(e) => note.push_str(&format!("sparse LU failed ({e:?}); ")),
         }
     }
     let (quad_g, quad_b, solver) = match solution {

@@ -143,10 +143,11 @@ fn predict_event<const D: usize>(
         } else {
             (drate > 0.0).then(|| (sigma - r) / drate)
         };
-        if let Some(x) = root {
-            if x > 0.0 && x < best.0 {
-                best = (x, i.min(j), i.max(j));
-            }
+        if let Some(x) = root
+            && x > 0.0
+            && x < best.0
+        {
+            best = (x, i.min(j), i.max(j));
         }
     }
     (best.0, best.1, best.2, obs.pressure + bulk * best.0)

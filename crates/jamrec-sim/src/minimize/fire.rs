@@ -254,21 +254,22 @@ pub fn minimize_to_handoff<const D: usize>(
     let mut kept: Option<(f64, f64, Vec<Vector<D>>)> = None;
     loop {
         let fsq = mean_force_sq(&f);
-        if iterations > 0 && iterations % refresh_every == 0 {
+        if iterations > 0 && iterations.is_multiple_of(refresh_every) {
             floor = floor_bound(packing, field);
         }
-        if let Some(h) = handoff {
-            if iterations % HANDOFF_CHECK_EVERY == 0 && energy >= unjammed {
-                let scales = field.force_scales(packing);
-                let fmax = f.iter().fold(0.0f64, |m, f| m.max(f.norm()));
-                if scales.contacts > 0 && fmax < h * scales.f_mean {
-                    return FireReport {
-                        status: MinimizerStatus::Handoff,
-                        iterations,
-                        energy,
-                        mean_force_sq: fsq,
-                    };
-                }
+        if let Some(h) = handoff
+            && iterations.is_multiple_of(HANDOFF_CHECK_EVERY)
+            && energy >= unjammed
+        {
+            let scales = field.force_scales(packing);
+            let fmax = f.iter().fold(0.0f64, |m, f| m.max(f.norm()));
+            if scales.contacts > 0 && fmax < h * scales.f_mean {
+                return FireReport {
+                    status: MinimizerStatus::Handoff,
+                    iterations,
+                    energy,
+                    mean_force_sq: fsq,
+                };
             }
         }
         if fsq < best {

@@ -45,6 +45,10 @@ pub struct Acceptance<const D: usize> {
 /// How a search ended: its target accepted, or a jump of `P(phi)` over the
 /// acceptance window found.
 #[derive(Clone, Debug)]
+#[allow(
+    clippy::large_enum_variant,
+    reason = "one outcome per target search, matched at once and never stored in bulk"
+)]
 pub enum SearchOutcome<const D: usize> {
     /// The target was accepted.
     Accepted(Acceptance<D>),

@@ -239,6 +239,10 @@ impl<const D: usize> Context<'_, D> {
     /// collapse such a state's contacts carry overlaps of a few ulps and their
     /// network is noise; treated as unjammed, the collapse and the re-jamming
     /// are bracketed as one change each.
+    #[allow(
+        clippy::neg_cmp_op_on_partial_ord,
+        reason = "a NaN floor ratio must count as not below the threshold"
+    )]
     pub fn bracket_network(&self, t: &RelaxedState<D>) -> crate::energy::ContactNetwork {
         if self.params.protocol.mode == ProtocolMode::Newton
             && !(t.balance.floor_ratio < UNJAMMED_FLOOR_RATIO)

@@ -54,7 +54,7 @@ pub fn locate_change<const D: usize>(
     if params.protocol.mode != ProtocolMode::Newton {
         return Err(InvalidParams::LocateNeedsNewton.into());
     }
-    if !(phi_max > packing.phi()) {
+    if phi_max.partial_cmp(&packing.phi()) != Some(std::cmp::Ordering::Greater) {
         return Err(InvalidParams::PhiMaxNotAbove {
             phi_max,
             phi: packing.phi(),

@@ -209,7 +209,7 @@ impl RunParams {
         if self.dim != 2 && self.dim != 3 {
             return Err(InvalidParams::Dim { dim: self.dim });
         }
-        if self.n < 16 || self.n % 2 != 0 {
+        if self.n < 16 || !self.n.is_multiple_of(2) {
             return Err(InvalidParams::ParticleCount { n: self.n });
         }
         // The box at the densest state the ladder reaches (phi <= 0.9 in 2D,
@@ -242,10 +242,10 @@ impl RunParams {
                 allowed: "in [1, 10]",
             });
         }
-        if let Some(d) = &self.diameters {
-            if d.len() != self.n || d.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
-                return Err(InvalidParams::Diameters);
-            }
+        if let Some(d) = &self.diameters
+            && (d.len() != self.n || d.iter().any(|s| !(s.is_finite() && *s > 0.0)))
+        {
+            return Err(InvalidParams::Diameters);
         }
         for (name, value) in [
             ("p-min", p.pressure_min),

@@ -324,10 +324,11 @@ pub fn refine_in_phi<const D: usize>(
             // `a` when no contact event is aimed at (bisection otherwise).
             let y = next.as_ref().map(|e| inverse_norm_sq(&e.nonaffine));
             if aimed.is_none() && !fold_tried {
-                if let (Some((p0, y0)), Some(y)) = (softening, y) {
-                    if y0 > y && y > 0.0 {
-                        aimed = Some((pa - p0) * y / (y0 - y)).filter(|d| *d > 0.0 && *d < w);
-                    }
+                if let (Some((p0, y0)), Some(y)) = (softening, y)
+                    && y0 > y
+                    && y > 0.0
+                {
+                    aimed = Some((pa - p0) * y / (y0 - y)).filter(|d| *d > 0.0 && *d < w);
                 }
                 fold_tried = aimed.is_some();
             }
@@ -396,7 +397,7 @@ pub fn refine_in_phi<const D: usize>(
                 // A point change's upper end if nothing closer to a turns
                 // up; an unstable state is relaxed in full below, and the
                 // change is a jump.
-                upper = point.then(|| LabeledState {
+                upper = point.then_some(LabeledState {
                     state: trial,
                     target: b.target,
                     step,

@@ -80,11 +80,11 @@ pub fn resume_point<const D: usize>(
                 }
             }
             Message::Step(s) if s.phase == msg::Phase::Ladder as i32 => {
-                if let Some(k) = open {
-                    if s.target_index as usize > k {
-                        complete.push(k);
-                        open = None;
-                    }
+                if let Some(k) = open
+                    && s.target_index as usize > k
+                {
+                    complete.push(k);
+                    open = None;
                 }
             }
             Message::End(_) => {

@@ -482,10 +482,11 @@ fn ladder_from<const D: usize>(
                 (here.state.phi(), here.state.pressure()),
             );
         } else {
-            if let Some(Below::Switched(sw)) = &prev {
-                if p.bracket_changes && sw.state.network() != here.state.network() {
-                    changes_below = bracket_interval(ctx, sw, &here, 0, 0, n_changes)?;
-                }
+            if let Some(Below::Switched(sw)) = &prev
+                && p.bracket_changes
+                && sw.state.network() != here.state.network()
+            {
+                changes_below = bracket_interval(ctx, sw, &here, 0, 0, n_changes)?;
             }
             slope = r
                 .last_overshoot
