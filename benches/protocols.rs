@@ -132,14 +132,14 @@ fn reference<const D: usize>(params: &RunParams, dir: Option<&Path>) -> (Outcome
     );
     let path = dir.join(format!("{name}.mcap"));
     let secs_path = dir.join(format!("{name}.secs"));
-    if let (Ok(rec), Ok(secs)) = (read_recording(&path), std::fs::read_to_string(&secs_path)) {
-        if rec.is_complete() {
-            let secs: f64 = secs
-                .trim()
-                .parse()
-                .expect("a .secs file holds the wall time");
-            return (outcome(rec.messages, secs), true);
-        }
+    if let (Ok(rec), Ok(secs)) = (read_recording(&path), std::fs::read_to_string(&secs_path))
+        && rec.is_complete()
+    {
+        let secs: f64 = secs
+            .trim()
+            .parse()
+            .expect("a .secs file holds the wall time");
+        return (outcome(rec.messages, secs), true);
     }
     let (msgs, secs) = timed::<D>(params);
     std::fs::create_dir_all(dir).expect("--reference-dir: creatable");
@@ -207,7 +207,10 @@ fn by_event(changes: &[msg::ContactChange]) -> [usize; 5] {
     k
 }
 
-fn pairs(c: &msg::ContactChange) -> (Vec<(u32, u32)>, Vec<(u32, u32)>) {
+/// Contact pairs `(i, j)`.
+type Pairs = Vec<(u32, u32)>;
+
+fn pairs(c: &msg::ContactChange) -> (Pairs, Pairs) {
     let z = |a: &[u32], b: &[u32]| a.iter().copied().zip(b.iter().copied()).collect();
     (z(&c.added_i, &c.added_j), z(&c.removed_i, &c.removed_j))
 }

@@ -27,28 +27,28 @@ fn main() {
     match run_trajectory::<2>(&r, &mut sink) {
         Ok(s) => {
             for m in sink.messages() {
-                if let jamrec::record::Message::State(st) = m {
-                    if st.phase == 3 {
-                        println!(
-                            "state {} P {:.9e} phi {:.12} exc {} rattlers {:?} status {} ratio {:.1e} floor {:.1e} lam {:.2e} gap {:.2e} ({},{}) next {:.2e} ({},{}) Pnext {:.3e}",
-                            st.target_index,
-                            st.pressure,
-                            st.phi,
-                            st.excess_contacts,
-                            st.rattlers,
-                            st.minimizer_status,
-                            st.max_force_ratio,
-                            st.force_floor_ratio,
-                            st.lambda_min,
-                            st.smallest_gap,
-                            st.gap_i,
-                            st.gap_j,
-                            st.next_event_dlnphi,
-                            st.next_event_i,
-                            st.next_event_j,
-                            st.next_event_pressure
-                        );
-                    }
+                if let jamrec::record::Message::State(st) = m
+                    && st.phase == 3
+                {
+                    println!(
+                        "state {} P {:.9e} phi {:.12} exc {} rattlers {:?} status {} ratio {:.1e} floor {:.1e} lam {:.2e} gap {:.2e} ({},{}) next {:.2e} ({},{}) Pnext {:.3e}",
+                        st.target_index,
+                        st.pressure,
+                        st.phi,
+                        st.excess_contacts,
+                        st.rattlers,
+                        st.minimizer_status,
+                        st.max_force_ratio,
+                        st.force_floor_ratio,
+                        st.lambda_min,
+                        st.smallest_gap,
+                        st.gap_i,
+                        st.gap_j,
+                        st.next_event_dlnphi,
+                        st.next_event_i,
+                        st.next_event_j,
+                        st.next_event_pressure
+                    );
                 }
                 if let jamrec::record::Message::Change(c) = m {
                     let l = c.lower.as_ref().unwrap();
