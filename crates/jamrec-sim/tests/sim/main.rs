@@ -1,0 +1,3 @@
+//! jamrec-sim's integration tests, one binary with a module per topic.
+
+mod space;
