@@ -10,7 +10,7 @@
 //! (`((1/N) sum |f|)^2 ~ 1e-31`), which leaves a noise of ~1e-16 in Sigma, and
 //! at onset (P = 1e-7) `G ~ 1e-5..1e-2`, so the slope's error scales as 1/h.
 //! Max relative difference to the analytic G over the onset packings of
-//! `tests/protocol.rs` (2D N = 32 x 8 seeds, 3D N = 32 x 4): 7e-3 / 5e-3 at
+//! `crates/jamrec-sim/tests/sim/protocol.rs` (2D N = 32 x 8 seeds, 3D N = 32 x 4): 7e-3 / 5e-3 at
 //! `h = 1e-9`, 1e-4 / 4e-4 at `h = 1e-7`, 5e-5 / 3e-7 at `h = 1e-6` (medians
 //! 1e-4, 2e-6, 2e-7). Along one contact network Sigma(gamma) is smooth, so the
 //! O(h^2) truncation error stays below the noise; `examples/gnum_probe.rs`

@@ -14,7 +14,7 @@
 //! of the motion is `-u`), scaled so that the largest particle displacement
 //! is [`PUSH_OVERLAP_FRACTION`] of the mean backbone overlap (far below the
 //! overlaps that decide where the packing goes, far above the rounding
-//! level of the positions). Measured (`tests/newton.rs`, 2D N = 32 seed 1):
+//! level of the positions). Measured (`crates/jamrec-sim/tests/sim/newton.rs`, 2D N = 32 seed 1):
 //! pushes from 1e-4 to 100 times this amplitude, and a small one backwards,
 //! reach one network at each fold, the unpushed start another; the pushed
 //! relaxations take 2 to 3 times more FIRE iterations (1,600 to 3,200

@@ -1,3 +1,12 @@
-//! jamrec-sim's integration tests, one binary with a module per topic.
+//! jamrec-sim's integration tests: one binary (one link), a module per topic,
+//! on the crate's public API and its own dependencies only. The shared test
+//! packings are in `common`. Run one module with a filter, e.g.
+//! `cargo test --release -p jamrec-sim --test sim newton::`.
 
+mod common;
+mod derivatives;
+mod moduli;
+mod newton;
+mod protocol;
+mod reference;
 mod space;

@@ -1,4 +1,5 @@
-//! The four reference packings of `tests/data/reference_packings.json`
+//! The four reference packings of the workspace's
+//! `tests/data/reference_packings.json`
 //! (copied from `shared/reference/packings.json`; made by pele, observables
 //! from an independent dense implementation, cross-checked with jax-md; see
 //! that directory's README): each is loaded through `packing_file` and
@@ -17,18 +18,22 @@
 
 use std::path::Path;
 
-use jamrec::elastic::{PackingReport, measure_packing};
-use jamrec::minimize::FireParams;
-use jamrec::packing_file::{self, PackingFile};
+use jamrec_sim::elastic::{PackingReport, measure_packing};
+use jamrec_sim::minimize::FireParams;
+use jamrec_sim::packing_file::{self, PackingFile};
 use serde_json::Value;
 
-const DATA: &str = "tests/data/reference_packings.json";
+/// Kept with the other test data at the workspace root.
+const DATA: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../../tests/data/reference_packings.json"
+);
 const STRESS_TOL: f64 = 1e-12;
 const MODULUS_TOL: f64 = 1e-9;
 
 /// The named entries: (name, packing file, reference object, jax-md C_xyxy).
 fn entries() -> Vec<(String, PackingFile, Value, f64)> {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(DATA);
+    let path = Path::new(DATA);
     let text = std::fs::read_to_string(&path).expect("reference data present");
     let all: serde_json::Map<String, Value> = serde_json::from_str(&text).expect("json object");
     all.into_iter()

@@ -1,4 +1,4 @@
-//! Test packings and helpers shared by the integration tests.
+//! Test packings and helpers shared by the modules of this binary.
 //!
 //! "Dense" packings are minimized at phi = 0.95 (2D) or 0.80 (3D) under
 //! Lees-Edwards strain 0.13, then every particle is displaced at random by up
@@ -6,12 +6,10 @@
 //! so that no particle is a rattler. "Relaxed" ones are FIRE-minimized at
 //! phi = 0.90 / 0.70 with strain 0.21.
 
-#![allow(dead_code)]
-
-use jamrec::elastic::Backbone;
-use jamrec::energy::{ForceField, Observables, PowerLaw};
-use jamrec::minimize::{FireParams, minimize};
-use jamrec::space::{NeighborParams, Packing, Vector, bidisperse_diameters};
+use jamrec_sim::elastic::Backbone;
+use jamrec_sim::energy::{ForceField, Observables, PowerLaw};
+use jamrec_sim::minimize::{FireParams, minimize};
+use jamrec_sim::space::{NeighborParams, Packing, Vector, bidisperse_diameters};
 use rand::{RngExt, SeedableRng};
 
 /// FIRE driven to the floating-point floor: the force criterion 1e-36 is

@@ -6,19 +6,19 @@
 //! a steady convergence short; the Newton protocol's accepted networks equal
 //! the reference protocol's.
 
-mod common;
-
-use jamrec::elastic::{
+use jamrec_msg::msg;
+use jamrec_msg::record::{MemorySink, Message};
+use jamrec_sim::elastic::{
     Backbone, ModuliParams, NewtonParams, NewtonStatus, PinnedFactor, analytic_moduli,
     family_tangent, follow_family, lowest_eigenvalue, newton_polish, project_out_translations,
     residual_displacement,
 };
-use jamrec::energy::Observables;
-use jamrec::minimize::{FireParams, minimize};
-use jamrec::msg;
-use jamrec::protocol::{ProtocolMode, RunParams, run_trajectory};
-use jamrec::record::{MemorySink, Message};
-use jamrec::space::{Packing, Vector};
+use jamrec_sim::energy::Observables;
+use jamrec_sim::minimize::{FireParams, minimize};
+use jamrec_sim::protocol::{ProtocolMode, RunParams, run_trajectory};
+use jamrec_sim::space::{Packing, Vector};
+
+use crate::common;
 
 /// `x_i - x_j` with the Lees-Edwards minimum image written out here,
 /// independent of the library's.
@@ -109,7 +109,7 @@ fn run<const D: usize>(params: &RunParams) -> Vec<Message> {
 }
 
 fn packing_of<const D: usize>(s: &msg::PackingState) -> Packing<D> {
-    jamrec::protocol::packing_from_state::<D>(s)
+    jamrec_sim::protocol::packing_from_state::<D>(s)
 }
 
 fn contact_changes(msgs: &[Message]) -> Vec<&msg::ContactChange> {
@@ -154,9 +154,13 @@ fn mean_removed<const D: usize>(d: &mut [Vector<D>], rattler: &[bool]) {
 fn handoff_state<const D: usize>(n: usize, phi: f64, alpha: f64, seed: u64) -> Packing<D> {
     let mut p = common::packing::<D>(n, phi, 0.0, alpha, seed, false);
     let mut ff = common::field(&p, alpha);
-    let r =
-        jamrec::minimize::minimize_to_handoff(&mut p, &mut ff, &FireParams::default(), Some(1e-3));
-    assert_eq!(r.status, jamrec::minimize::MinimizerStatus::Handoff);
+    let r = jamrec_sim::minimize::minimize_to_handoff(
+        &mut p,
+        &mut ff,
+        &FireParams::default(),
+        Some(1e-3),
+    );
+    assert_eq!(r.status, jamrec_sim::minimize::MinimizerStatus::Handoff);
     p
 }
 
@@ -202,7 +206,7 @@ fn newton_state_equals_a_long_fire_run() {
         minimize(&mut fire, &mut ff, &long);
         let mut newton = start.clone();
         let handoff = FireParams::default();
-        jamrec::minimize::minimize_to_handoff(&mut newton, &mut ff, &handoff, Some(1e-3));
+        jamrec_sim::minimize::minimize_to_handoff(&mut newton, &mut ff, &handoff, Some(1e-3));
         let r = newton_polish(&mut newton, &mut ff, &NewtonParams::default());
         assert_eq!(r.status, NewtonStatus::Converged, "{r:?}");
         // FIRE's own distance from the exact minimum: |M^+ F| at its state.
@@ -744,13 +748,13 @@ fn l12_crystal(a: f64) -> Packing<3> {
     Packing {
         positions: corners,
         diameters,
-        sim_box: jamrec::space::SimBox::new(cells as f64 * a),
+        sim_box: jamrec_sim::space::SimBox::new(cells as f64 * a),
     }
 }
 
 #[test]
 fn refinement_locates_a_crystals_gap_closing_phi_to_a_few_ulps() {
-    use jamrec::protocol::{Event, REFINE_ULPS, locate_change};
+    use jamrec_sim::protocol::{Event, REFINE_ULPS, locate_change};
     let eps = f64::EPSILON;
     for alpha in [2.0, 2.5] {
         let start = l12_crystal(1.01);
@@ -982,7 +986,7 @@ fn a_fold_is_left_along_its_soft_mode_to_one_state_whatever_the_push() {
         let upper = packing_of::<2>(c.upper.as_ref().expect("upper end"));
         let mut ff = common::field(&lower, alpha);
         let obs = Observables::measure(&lower, &mut ff);
-        let Some(push) = jamrec::elastic::fold_push(&lower, &obs) else {
+        let Some(push) = jamrec_sim::elastic::fold_push(&lower, &obs) else {
             continue;
         };
         folds += 1;

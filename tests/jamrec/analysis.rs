@@ -6,9 +6,9 @@
 use jamrec::analysis::{ChangeKind, analyze, classify, families, grid, mean_se};
 use jamrec::msg;
 use jamrec::protocol::{RunParams, run_trajectory};
-use jamrec::record::{
-    FanOut, McapOptions, McapSink, MemorySink, Message, RecordError, Sink, read_recording,
-};
+use jamrec::record::{FanOut, McapOptions, McapSink, MemorySink, Message, Sink, read_recording};
+
+use crate::common::Tee;
 
 fn header() -> msg::RunHeader {
     msg::RunHeader {
@@ -202,16 +202,6 @@ fn p_minus_is_interpolated_in_log_pressure_and_ensembles_average_on_the_grid() {
     assert_eq!(at(1e-6).frac_negative, 0.0);
     assert_eq!(at(1e-5).frac_negative, 1.0);
     assert_eq!(at(1.6e-5).g.n, 1);
-}
-
-/// Emits into a fan-out and keeps a copy.
-struct Tee<'a>(&'a mut FanOut, &'a mut MemorySink);
-
-impl Sink for Tee<'_> {
-    fn emit(&mut self, m: &Message) -> Result<(), RecordError> {
-        self.0.emit(m)?;
-        self.1.emit(m)
-    }
 }
 
 #[test]

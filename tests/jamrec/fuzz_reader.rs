@@ -23,7 +23,7 @@
 //! longer one, started by hand:
 //!
 //! ```sh
-//! JAMREC_FUZZ_CASES=200000 cargo test --release --locked --test fuzz_reader -- --nocapture
+//! JAMREC_FUZZ_CASES=200000 cargo test --release --locked --test jamrec fuzz_reader:: -- --nocapture
 //! ```
 //!
 //! `JAMREC_FUZZ_SEED` picks another seed and `JAMREC_FUZZ_FIRST` the first
@@ -45,9 +45,8 @@ use jamrec::record::{
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-const JAMREC: &str = env!("CARGO_BIN_EXE_jamrec");
-const JAMREPLAY: &str = env!("CARGO_BIN_EXE_jamreplay");
-const MAGIC: &[u8] = b"\x89MCAP0\r\n";
+use crate::common::{JAMREC, JAMREPLAY, MCAP_MAGIC as MAGIC};
+
 const CHUNK: u8 = 0x06;
 const MESSAGE: u8 = 0x05;
 const CHUNK_INDEX: u8 = 0x08;

@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use jamrec::record::{Message, read_recording};
 
-const JAMREC: &str = env!("CARGO_BIN_EXE_jamrec");
+use crate::common::JAMREC;
 
 const STUDY: &str = r#"
 name = "test"

@@ -3,19 +3,19 @@
 //! them; B > 0; alpha > 2 seeded from alpha = 2 keeps the isostatic network;
 //! determinism of the message stream.
 
-use jamrec::elastic::{ModuliParams, SolverKind, analytic_moduli, numeric_shear_modulus};
-use jamrec::energy::{ForceField, Observables, PowerLaw};
-use jamrec::minimize::FireParams;
-use jamrec::msg;
-use jamrec::protocol::{RunParams, run_trajectory};
-use jamrec::record::{MemorySink, Message};
-use jamrec::space::{NeighborParams, Packing, SimBox, Vector};
+use jamrec_msg::msg;
+use jamrec_msg::record::{MemorySink, Message};
+use jamrec_sim::elastic::{ModuliParams, SolverKind, analytic_moduli, numeric_shear_modulus};
+use jamrec_sim::energy::{ForceField, Observables, PowerLaw};
+use jamrec_sim::minimize::FireParams;
+use jamrec_sim::protocol::{RunParams, run_trajectory};
+use jamrec_sim::space::{NeighborParams, Packing, SimBox, Vector};
 
 /// Params reaching only the onset target `p` (the ladder `[p, 1.2 p]`).
 fn onset_params(dim: usize, n: usize, alpha: f64, seed: u64, p: f64) -> RunParams {
     let mut r = RunParams::new(dim, n, alpha, seed);
     // Onset states by the Newton protocol: force balance at the floor.
-    r.protocol.mode = jamrec::protocol::ProtocolMode::Newton;
+    r.protocol.mode = jamrec_sim::protocol::ProtocolMode::Newton;
     r.protocol.pressure_min = p;
     r.protocol.pressure_max = 1.2 * p;
     r.protocol.per_decade = 1;
@@ -89,7 +89,7 @@ fn check_onset<const D: usize>(n: usize, seed: u64) -> Onset {
         let obs = Observables::measure(&p, &mut field);
         let mut f = vec![Vector::<D>::zeros(); p.len()];
         field.energy_forces(&p, &mut f);
-        let bal = jamrec::elastic::force_balance(&p, &obs, &f);
+        let bal = jamrec_sim::elastic::force_balance(&p, &obs, &f);
         assert!(
             bal.max_force_ratio <= 4.0 * bal.floor_ratio,
             "D={D} n={n} seed={seed}: residual {:e}, floor {:e}",
@@ -228,7 +228,7 @@ fn the_secant_protocol_reaches_the_same_states_and_changes_in_fewer_steps() {
             p.protocol.per_decade = 3;
             p.protocol.secant_steps = secant;
             // `--secant` is a variant of the reference protocol.
-            p.protocol.mode = jamrec::protocol::ProtocolMode::Reference;
+            p.protocol.mode = jamrec_sim::protocol::ProtocolMode::Reference;
             p.no_timings = true;
             let msgs = run::<2>(&p);
             steps[usize::from(secant)] += msgs

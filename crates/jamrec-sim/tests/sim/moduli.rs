@@ -15,14 +15,12 @@
 //! 1e-32 of PHYSICS.md 4: the stiffness is O(1) and positions carry O(L ulp)
 //! error.
 
-use jamrec::elastic::{
+use crate::common::{field, floor_fire, packing};
+use jamrec_sim::elastic::{
     ModuliParams, SolverKind, analytic_moduli, numeric_bulk_modulus, numeric_shear_modulus,
 };
-use jamrec::energy::Observables;
-use jamrec::minimize::FireParams;
-
-mod common;
-use common::{field, floor_fire, packing};
+use jamrec_sim::energy::Observables;
+use jamrec_sim::minimize::FireParams;
 
 /// Shear step of PHYSICS.md 3.
 const DGAMMA: f64 = 1e-9;

@@ -15,6 +15,8 @@ use jamrec::record::{
     read_recording, read_recording_filtered,
 };
 
+use crate::common::{JAMREC, Tee};
+
 fn small_params(seed: u64) -> RunParams {
     let mut p = RunParams::new(2, 16, 2.0, seed);
     p.protocol.pressure_min = 1e-6;
@@ -44,19 +46,6 @@ fn record(dir: &Path, params: &RunParams) -> (PathBuf, Vec<Message>) {
     }
     fan.finish().expect("finish");
     (path, memory.into_messages())
-}
-
-/// Emits into two sinks.
-struct Tee<'a>(&'a mut FanOut, &'a mut MemorySink);
-
-impl Sink for Tee<'_> {
-    fn emit(&mut self, m: &Message) -> Result<(), RecordError> {
-        self.0.emit(m)?;
-        self.1.emit(m)
-    }
-    fn flush(&mut self) -> Result<(), RecordError> {
-        self.0.flush()
-    }
 }
 
 fn encoded(ms: &[Message]) -> Vec<Vec<u8>> {
@@ -323,7 +312,7 @@ fn resume_from_every_state(params: &RunParams) {
 
 #[test]
 fn a_killed_run_is_read_back_and_resumed_to_the_same_messages() {
-    let bin = env!("CARGO_BIN_EXE_jamrec");
+    let bin = JAMREC;
     let dir = jamrec::scratch::tempdir().expect("tempdir");
     let args = [
         "run",

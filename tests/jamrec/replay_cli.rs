@@ -4,8 +4,7 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
-const JAMREC: &str = env!("CARGO_BIN_EXE_jamrec");
-const JAMREPLAY: &str = env!("CARGO_BIN_EXE_jamreplay");
+use crate::common::{JAMREC, JAMREPLAY};
 
 fn run(bin: &str, dir: &Path, args: &[&str]) -> Output {
     Command::new(bin)
@@ -148,7 +147,7 @@ fn every_command_runs_on_an_ensemble_with_mixed_groups_and_a_partial_recording()
             .exists()
     );
     // The Arrow IPC format: the same partitions as `.arrow` files
-    // (tests/archive_ipc.rs compares the contents).
+    // (tests/jamrec/archive_ipc.rs compares the contents).
     let o = run(
         JAMREPLAY,
         d,

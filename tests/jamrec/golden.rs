@@ -19,9 +19,10 @@ use jamrec::msg;
 use jamrec::protocol::{ProtocolMode, RunParams, params_from_header};
 use jamrec::record::{Message, read_jsonl, read_recording};
 
+use crate::common;
+
 fn dir(minor: u32) -> PathBuf {
-    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data"))
-        .join(format!("golden-1.{minor}"))
+    common::data(&format!("golden-1.{minor}"))
 }
 
 /// Reads golden recording 1.`minor`, checks it against its JSON copy and

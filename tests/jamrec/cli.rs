@@ -28,6 +28,8 @@ use std::process::{Command, Output, Stdio};
 use jamrec::scratch::ScratchDir as TempDir;
 use serde_json::Value;
 
+use crate::common::{self, JAMREC, MCAP_MAGIC};
+
 /// Small fast run settings: three targets, no contact-change bracketing.
 const FAST: &[&str] = &[
     "--n",
@@ -77,7 +79,7 @@ fn jamrec(dir: &Path, args: &[&str]) -> Run {
         status,
         stdout,
         stderr,
-    } = Command::new(env!("CARGO_BIN_EXE_jamrec"))
+    } = Command::new(JAMREC)
         .args(args)
         .current_dir(dir)
         .env_remove("RUST_BACKTRACE")
@@ -161,9 +163,7 @@ fn assert_no_partial(dir: &Path) {
 
 /// A file of `tests/data/cli/`.
 fn data(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data/cli")
-        .join(name)
+    common::data("cli").join(name)
 }
 
 /// Copies `tests/data/cli/NAME` into `dir`.
@@ -175,9 +175,6 @@ fn copy_data(name: &str, dir: &Path) {
 fn recording(dir: &Path, out: &str, run_id: &str) -> PathBuf {
     dir.join(out).join(format!("{run_id}.mcap"))
 }
-
-/// The 8-byte magic that opens and closes every MCAP file.
-const MCAP_MAGIC: &[u8] = b"\x89MCAP0\r\n";
 
 /// The 4-byte magic that opens a Rerun `.rrd` file (checked on a file that
 /// `jamrec view` wrote: `52 52 46 32`).
@@ -1398,7 +1395,7 @@ fn moduli_of_a_recorded_state_match_the_recorded_moduli() {
 fn moduli_does_not_panic_when_stdout_is_closed() {
     let dir = temp();
     let packing = data("packing_d2_n16.json");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_jamrec"))
+    let mut child = Command::new(JAMREC)
         .args(["moduli", packing.to_str().expect("UTF-8"), "--json"])
         .current_dir(dir.path())
         .env_remove("RUST_BACKTRACE")

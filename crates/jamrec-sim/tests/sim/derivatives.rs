@@ -9,12 +9,10 @@
 //! Finite differences are central; steps and tolerances are given where used
 //! (truncation `~h^2 U'''`, roundoff `~1e-16 |f| / h`).
 
-mod common;
-
-use common::{clean, dense, dilate, field, forces, measure, relaxed};
-use jamrec::elastic::{ModuliParams, analytic_moduli};
-use jamrec::energy::{ForceField, Observables};
-use jamrec::space::{Packing, Vector};
+use crate::common::{clean, dense, dilate, field, forces, measure, relaxed};
+use jamrec_sim::elastic::{ModuliParams, analytic_moduli};
+use jamrec_sim::energy::{ForceField, Observables};
+use jamrec_sim::space::{Packing, Vector};
 use nalgebra::{DMatrix, SymmetricEigen};
 
 const ALPHAS: [f64; 3] = [2.0, 2.5, 3.0];
