@@ -48,6 +48,10 @@ fn state(k: u64, p: f64, net: &[(u32, u32)], g: f64, excess: i32) -> [Message; 2
 }
 
 /// A bracketed change whose displacement history follows `disp(width)`.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a test fixture: each call reads as one row of the change's numbers"
+)]
 fn change(
     index: u64,
     from: u64,

@@ -383,8 +383,11 @@ fn fire_stall_exit_no_longer_cuts_a_steady_convergence_short() {
     assert!(ia <= 30.0 * ib.max(floor), "default {ia:e} vs long {ib:e}");
 }
 
+/// One change: pairs added, pairs removed, the bracket's two pressures.
+type Change = (Vec<(u32, u32)>, Vec<(u32, u32)>, f64, f64);
+
 /// The changes of a run: pairs added and removed, event, bracket in P.
-fn changes(msgs: &[Message]) -> Vec<(Vec<(u32, u32)>, Vec<(u32, u32)>, f64, f64)> {
+fn changes(msgs: &[Message]) -> Vec<Change> {
     msgs.iter()
         .filter_map(|m| match m {
             Message::Change(c) => Some((
@@ -418,10 +421,8 @@ fn newton_protocol_equals_the_reference_and_is_exact() {
         let newton = run::<2>(&small_run(2, 32, alpha, seed, ProtocolMode::Newton));
         let reference = run::<2>(&small_run(2, 32, alpha, seed, ProtocolMode::Reference));
         let (cn, cr) = (changes(&newton), changes(&reference));
-        let point = |c: &(Vec<(u32, u32)>, Vec<(u32, u32)>, f64, f64)| c.0.len() + c.1.len() == 1;
-        let first_jump = |c: &[(Vec<(u32, u32)>, Vec<(u32, u32)>, f64, f64)]| {
-            c.iter().position(|c| !point(c)).unwrap_or(c.len())
-        };
+        let point = |c: &Change| c.0.len() + c.1.len() == 1;
+        let first_jump = |c: &[Change]| c.iter().position(|c| !point(c)).unwrap_or(c.len());
         let upto = first_jump(&cn).min(first_jump(&cr));
         assert!(upto >= 1, "a test with point changes before the first jump");
         // Ladder states accepted before the first jump's interval.

@@ -48,7 +48,7 @@ fn packing<const D: usize>(s: &msg::PackingState) -> Packing<D> {
         positions: s
             .positions
             .chunks(D)
-            .map(|c| Vector::<D>::from_column_slice(c))
+            .map(Vector::<D>::from_column_slice)
             .collect(),
         diameters: s.diameters.clone(),
         sim_box: SimBox {
@@ -246,7 +246,8 @@ fn the_secant_protocol_reaches_the_same_states_and_changes_in_fewer_steps() {
                 .iter()
                 .map(|s| (s.contact_i.clone(), s.contact_j.clone()))
                 .collect();
-            let changes: Vec<(Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>)> = msgs
+            type Pairs = (Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>);
+            let changes: Vec<Pairs> = msgs
                 .iter()
                 .filter_map(|m| match m {
                     Message::Change(c) => Some((

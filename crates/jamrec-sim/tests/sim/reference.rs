@@ -34,7 +34,7 @@ const MODULUS_TOL: f64 = 1e-9;
 /// The named entries: (name, packing file, reference object, jax-md C_xyxy).
 fn entries() -> Vec<(String, PackingFile, Value, f64)> {
     let path = Path::new(DATA);
-    let text = std::fs::read_to_string(&path).expect("reference data present");
+    let text = std::fs::read_to_string(path).expect("reference data present");
     let all: serde_json::Map<String, Value> = serde_json::from_str(&text).expect("json object");
     all.into_iter()
         .map(|(name, v)| {
