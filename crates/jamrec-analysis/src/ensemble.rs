@@ -110,12 +110,15 @@ pub fn p_minus(t: &Trajectory, families: &[Family]) -> Option<f64> {
 }
 
 /// Ensemble statistics of one group on the targets all its trajectories
-/// share.
+/// share, from each trajectory's decomposition (borrowed, not copied).
 #[must_use]
-pub fn grid(decomposed: &[Vec<Decomposed>]) -> Vec<GridPoint> {
+pub fn grid<'a, T>(decomposed: impl IntoIterator<Item = &'a T>) -> Vec<GridPoint>
+where
+    T: AsRef<[Decomposed]> + ?Sized + 'a,
+{
     let mut by_target: BTreeMap<u64, Vec<&Decomposed>> = BTreeMap::new();
     for traj in decomposed {
-        for d in traj {
+        for d in traj.as_ref() {
             by_target.entry(d.target.to_bits()).or_default().push(d);
         }
     }

@@ -57,14 +57,13 @@ impl GroupAnalysis {
 /// Analyses one group's trajectories (all of the same `key`).
 #[must_use]
 pub fn analyze_group(key: GroupKey, members: &[&RunAnalysis]) -> GroupAnalysis {
-    let decomposed: Vec<_> = members.iter().map(|r| r.decomposed.clone()).collect();
     let mut out = GroupAnalysis {
         key,
         dim: key.dim,
         n: key.n,
         alpha: key.alpha(),
         trajectories: members.len(),
-        grid: grid(&decomposed),
+        grid: grid(members.iter().map(|r| &r.decomposed)),
         p_minus: members.iter().filter_map(|r| r.p_minus).collect(),
         p_minus_log10: mean_se(&[]),
         isostatic_a: mean_se(&[]),

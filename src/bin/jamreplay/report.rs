@@ -102,7 +102,7 @@ fn run_label(r: &Loaded) -> String {
 /// a `skipped` line each after a `damaged` line for each damaged run used.
 pub fn render(which: TableKind, inputs: &Inputs, as_json: bool) -> anyhow::Result<String> {
     let ensemble = (which == TableKind::Ensemble).then(|| ensemble_of(inputs));
-    format(which, inputs, ensemble.as_ref(), as_json)
+    render_with(which, inputs, ensemble.as_ref(), as_json)
 }
 
 /// The ensemble analysis of the runs read.
@@ -111,7 +111,7 @@ fn ensemble_of(inputs: &Inputs) -> EnsembleAnalysis {
 }
 
 /// [`render`] with the ensemble analysis (`Some` for [`TableKind::Ensemble`]).
-fn format(
+fn render_with(
     which: TableKind,
     inputs: &Inputs,
     ensemble: Option<&EnsembleAnalysis>,
@@ -484,7 +484,7 @@ pub fn write_report(inputs: &Inputs, out: &std::path::Path) -> anyhow::Result<St
     ];
     let render = |which: TableKind, as_json: bool| {
         let e = (which == TableKind::Ensemble).then_some(&ensemble);
-        format(which, inputs, e, as_json)
+        render_with(which, inputs, e, as_json)
     };
     for (name, which) in kinds {
         std::fs::write(tables.join(format!("{name}.json")), render(which, true)?)?;
