@@ -65,9 +65,11 @@ fn change(
 ) -> Message {
     let widths: Vec<f64> = (0..10).map(|k| 0.2 / 2f64.powi(k)).collect();
     let d: Vec<f64> = widths.iter().map(|&w| disp(w)).collect();
-    let end = |pressure: f64, target: f64| msg::PackingState {
+    // One event: N_c - N_c^0 goes up by one across every constructed change.
+    let end = |pressure: f64, target: f64, excess: i32| msg::PackingState {
         pressure,
         pressure_target: target,
+        excess_contacts: excess,
         ..Default::default()
     };
     let g = |g: f64| msg::Moduli {
@@ -78,8 +80,8 @@ fn change(
         change_index: index,
         from_state_index: from,
         to_state_index: from + 1,
-        lower: Some(end(p, p)),
-        upper: Some(end(p * (1.0 + widths[9]), p * 1.0002)),
+        lower: Some(end(p, p, 0)),
+        upper: Some(end(p * (1.0 + widths[9]), p * 1.0002, 1)),
         lower_moduli: Some(g(g_lo)),
         upper_moduli: Some(g(g_hi)),
         added_i: vec![0; added],
@@ -100,19 +102,25 @@ fn change(
 #[test]
 fn point_jump_and_rattler_changes_are_classified_by_continuity() {
     // A single contact closing: displacement ~ 0.3 * width.
-    let point = classify(match &change(0, 0, 1e-6, |w| 0.3 * w, 0.1, 0.2, 1, 0, 0) {
-        Message::Change(c) => c,
-        _ => unreachable!(),
-    });
+    let point = classify(
+        match &change(0, 0, 1e-6, |w| 0.3 * w, 0.1, 0.2, 1, 0, 0) {
+            Message::Change(c) => c,
+            _ => unreachable!(),
+        },
+        &header(),
+    );
     assert_eq!(point.kind, ChangeKind::Point);
     assert!((point.slope - 1.0).abs() < 1e-9, "slope {}", point.slope);
     assert!((point.delta_g - 0.1).abs() < 1e-15);
     // An instability: a finite rearrangement whatever the width; one contact
     // added and one removed, so the count alone would not tell.
-    let jump = classify(match &change(1, 1, 1e-5, |_| 0.08, 0.2, 0.05, 1, 1, 0) {
-        Message::Change(c) => c,
-        _ => unreachable!(),
-    });
+    let jump = classify(
+        match &change(1, 1, 1e-5, |_| 0.08, 0.2, 0.05, 1, 1, 0) {
+            Message::Change(c) => c,
+            _ => unreachable!(),
+        },
+        &header(),
+    );
     assert_eq!(jump.kind, ChangeKind::Jump);
     assert!(jump.slope.abs() < 1e-9);
     // A rattler joining the backbone: three contacts added at once, and the
@@ -122,6 +130,7 @@ fn point_jump_and_rattler_changes_are_classified_by_continuity() {
             Message::Change(c) => c,
             _ => unreachable!(),
         },
+        &header(),
     );
     assert_eq!(rattler.kind, ChangeKind::Point);
     assert_eq!((rattler.added, rattler.rattlers_left), (3, 1));
@@ -131,6 +140,7 @@ fn point_jump_and_rattler_changes_are_classified_by_continuity() {
             Message::Change(c) => c,
             _ => unreachable!(),
         },
+        &header(),
     );
     assert_eq!(slow.kind, ChangeKind::Jump);
 }
@@ -234,4 +244,69 @@ fn the_live_analysis_equals_the_replayed_one() {
     for d in &live.decomposed {
         assert!((d.g_f + d.g_r - d.g).abs() <= 2.0 * f64::EPSILON * d.g.abs().max(d.g_r.abs()));
     }
+}
+
+/// Regression (issue 18): in the Newton protocol every change after the
+/// first of an interval starts from the previous change's upper end, which
+/// carries the interval's upper target; the replay used to call all of them
+/// jumps. On the default run (2D N = 32, alpha 2, seed 1), whose ladder
+/// interval 48 -> 49 holds five changes, every change that the protocol's
+/// own numbers show continuous (its recorded non-affine displacement below
+/// 1e-9 sigma_s, its relative width in P below 1e-9, one contact formed or
+/// opened by its label) must come out a point change, and every change the
+/// protocol flagged as an instability with a finite displacement a jump.
+#[test]
+fn changes_after_the_first_of_an_interval_keep_their_kind() {
+    let p = RunParams::new(2, 32, 2.0, 1);
+    let mut memory = MemorySink::new();
+    run_trajectory::<2>(&p, &mut memory).expect("run");
+    let a = analyze(memory.messages(), true).expect("analysis");
+    let raw = &a.trajectory.changes;
+    let mut per_interval = std::collections::BTreeMap::<(u64, u64), usize>::new();
+    for c in raw {
+        *per_interval
+            .entry((c.from_state_index, c.to_state_index))
+            .or_default() += 1;
+    }
+    let busiest = per_interval.values().copied().max().unwrap_or(0);
+    assert!(
+        busiest >= 3,
+        "an interval with at least three changes: {per_interval:?}"
+    );
+    let (mut continuous, mut later_in_interval, mut jumps) = (0, 0, 0);
+    let mut seen = std::collections::BTreeSet::new();
+    for (c, k) in raw.iter().zip(&a.changes) {
+        let first = seen.insert((c.from_state_index, c.to_state_index));
+        let one_contact = c.added_i.len() + c.removed_i.len() == 1
+            && c.rattlers_left.is_empty()
+            && c.rattlers_entered.is_empty();
+        let label = msg::ChangeEvent::try_from(c.event).ok();
+        if one_contact
+            && matches!(
+                label,
+                Some(msg::ChangeEvent::ContactFormed | msg::ChangeEvent::ContactOpened)
+            )
+            && c.max_nonaffine_displacement < 1e-9
+            && c.relative_width.abs() < 1e-9
+        {
+            assert_eq!(
+                k.kind,
+                ChangeKind::Point,
+                "change {}: {k:?}",
+                c.change_index
+            );
+            continuous += 1;
+            if !first {
+                later_in_interval += 1;
+            }
+        }
+        if label == Some(msg::ChangeEvent::Instability) && c.max_nonaffine_displacement > 1e-6 {
+            assert_eq!(k.kind, ChangeKind::Jump, "change {}: {k:?}", c.change_index);
+            jumps += 1;
+        }
+    }
+    assert!(
+        continuous >= 10 && later_in_interval >= 5 && jumps >= 1,
+        "{continuous} {later_in_interval} {jumps}"
+    );
 }

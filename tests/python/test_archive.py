@@ -102,7 +102,7 @@ def test_duckdb_counts_every_table(ensemble):
     ).fetchone()[0]
     assert changes == sum(1 for r in copies.values() for x in r if x["topic"] == "/contacts/change")
     kinds = {k for (k,) in con.execute(f"select distinct kind from read_parquet('{dataset}/changes/**/*.parquet')").fetchall()}
-    assert kinds <= {"point", "jump"}
+    assert kinds <= {"point", "jump", "degenerate", "unresolved"}
     fams = con.execute(
         f"select n, count(*) from read_parquet('{dataset}/families/**/*.parquet', hive_partitioning=true) group by n order by n"
     ).fetchall()

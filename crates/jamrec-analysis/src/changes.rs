@@ -1,37 +1,213 @@
-//! Contact changes classified as point or jump changes (PHYSICS.md 6).
+//! Contact changes classified as point, jump or degenerate changes
+//! (PHYSICS.md 6), from the recorded end states alone, never from the
+//! protocol's own event label.
 //!
-//! Criterion (continuity, not the number of contacts): the bracket records,
-//! after each bisection step, its relative width in P and the largest
-//! non-affine displacement between its two end states. Across a point change
-//! positions are continuous, so that displacement shrinks in proportion to
-//! the width; across a jump (an instability) it stays finite. With `w` and `u`
-//! the width and displacement at the first and the last recorded step, the
-//! change is a **point** change when the log-log slope
-//! `s = ln(u_last/u_first) / ln(w_last/w_first)` is at least
-//! [`POINT_SLOPE_MIN`] (= 0.5: halfway between continuity, s = 1, and a jump,
-//! s = 0) and the final displacement is below [`JUMP_DISPLACEMENT_MIN`]
-//! (= 1e-2 sigma_s) — otherwise a **jump**. A bracket that ended on a jump
-//! over the acceptance window (a few ulps of phi apart, finite width in P) is
-//! a jump. Brackets with fewer than two recorded steps are classified by the
-//! final displacement alone.
+//! # The Newton protocol: continuity at the rounding level
+//!
+//! The Newton protocol brackets every change to a few ulps of phi, so across
+//! a point change the state is continuous *at the rounding level*, while
+//! across a jump P or the positions differ by a finite amount. Two
+//! statistics measure it, each in units of its own rounding level, from the
+//! two end states `l` (lower) and `u` (upper) of the bracket and their moduli:
+//!
+//! - **Pressure.** `P(ln phi)` is continuous and piecewise smooth across a
+//!   point change, with slope `B_l` below the change and `B_u` above it
+//!   (`B = dP/d ln phi`, PHYSICS.md 9). So `DeltaP = P_u - P_l` lies between
+//!   `B_l Delta ln phi` and `B_u Delta ln phi` (to second order in the
+//!   width). The residual `r_P` is the distance of `DeltaP` from that
+//!   interval (zero inside it). Near onset `B Delta ln phi` is 1e-8 of P
+//!   across 4 ulps, far above P's rounding, so it must be removed. The unit
+//!   is P's rounding level: the change in P when every separation moves by
+//!   `eps_mach L`, plus the forces' own rounding,
+//!   `u_P = eps_mach sum_contacts (L U''(r) r + |U'(r)| r) / (d L^d)`
+//!   (about 1e-9 P at onset for alpha = 2, as PHYSICS.md 9 says), the larger
+//!   of the two ends'. Statistic: `c_P = r_P / u_P`.
+//! - **Positions.** The largest backbone non-affine displacement
+//!   `|x_u - (L_u/L_l) x_l - t|` (minimum image), with `t` the mean
+//!   translation of the backbone removed, over the particles that are
+//!   non-rattlers at both ends, in units of the positions' rounding level
+//!   `u_x = eps_mach max|x|`: `c_x`. The family's non-affine tangent moves
+//!   particles by `|dx/d ln phi| Delta ln phi`, a few `eps_mach` per unit
+//!   of `|dx/d ln phi|` across ulps, which this unit absorbs; it is not
+//!   subtracted (the replay has no Hessian).
+//!
+//! The change is **continuous** when `c_P` is at most
+//! [`PRESSURE_CONTINUITY_MAX`] and `c_x` at most [`POSITION_CONTINUITY_MAX`]
+//! rounding units. Then it is a **point** change when `N_c - N_c^0` changes
+//! by exactly one (a contact forms or opens, or a rattler joins with `d + 1`
+//! contacts), and **degenerate** otherwise: several events within ulps of
+//! each other, counted apart and never folded into either class. A
+//! discontinuity in P or in positions is a **jump**, and so are a collapse
+//! (the upper end at P = 0) and a re-jamming (the lower end at P = 0),
+//! whatever the statistics say. Each threshold sits inside an empty gap of
+//! decades between the continuous changes and the jumps of the equivalence
+//! ensembles (README, "Point, jump or degenerate"): 4.5 decades for `c_P`
+//! (no kind changes when its threshold is multiplied or divided by 100),
+//! 3.5 for `c_x` (none under a factor 30 either way).
+//!
+//! # Newton brackets the refinement left wide
+//!
+//! A Newton bracket wider than [`NARROW_PHI_WIDTH`] in `ln phi` (the
+//! refinement did not reach ulps; today after most instabilities, see issue
+//! 18) cannot be judged on positions at the rounding level: the family's
+//! non-affine tangent moves them by `|dx/d ln phi| Delta ln phi` across it.
+//! Up to [`RESOLVED_PHI_WIDTH`] the **width** rule asks that the displacement
+//! shrink with the width: the non-affine velocity
+//! `c_v = u / (|Delta ln phi| max|x|)` (measured: at most about 10 on
+//! continuous changes, 4e4 and more on jumps) is at most [`VELOCITY_MAX`],
+//! and `c_P` (whose interval allows for the width exactly) at most
+//! [`PRESSURE_CONTINUITY_MAX`]. A wider bracket is **unresolved**: a point change's
+//! tangent moves particles across it as far as a small rearrangement does, so
+//! neither kind can be claimed. Unresolved changes are counted apart, like
+//! degenerate ones; `G_r` always counts them (as it does jumps).
+//!
+//! # The reference protocol: the continuity slope
+//!
+//! The reference protocol's brackets are 1e-4 wide in P. Each records, after
+//! each bisection step, its relative width in P and the largest non-affine
+//! displacement between its two end states. Across a point change positions
+//! are continuous, so that displacement shrinks in proportion to the width;
+//! across a jump (an instability) it stays finite. With `w` and `u` the width
+//! and displacement at the first and the last recorded step, the change is
+//! continuous when the log-log slope `s = ln(u_last/u_first) /
+//! ln(w_last/w_first)` is at least [`POINT_SLOPE_MIN`] (= 0.5: halfway
+//! between continuity, s = 1, and a jump, s = 0) and the final displacement
+//! is below [`JUMP_DISPLACEMENT_MIN`] (= 1e-2 sigma_s). A continuous change is
+//! then a point change, or degenerate when `N_c - N_c^0` changes by other
+//! than one, by the same count rule as above. Brackets with fewer than two
+//! recorded steps are judged by the final displacement alone. Recordings of
+//! format 1.0 carry no protocol and are reference recordings.
 
 use super::Trajectory;
 use crate::msg;
 
-/// Slope threshold of the continuity test.
+/// Slope threshold of the continuity test of reference-protocol brackets.
 pub const POINT_SLOPE_MIN: f64 = 0.5;
-/// Smallest final displacement (sigma_s) that makes a change a jump regardless
-/// of the slope.
+/// Smallest final displacement (sigma_s) that makes a reference-protocol
+/// change a jump regardless of the slope.
 pub const JUMP_DISPLACEMENT_MIN: f64 = 1e-2;
+/// Largest `c_P` (the pressure's discontinuity in units of its rounding
+/// level) of a continuous change of the Newton protocol. Measured on the
+/// equivalence ensembles (README): continuous changes reach 370, jumps start
+/// at 1.3e7.
+pub const PRESSURE_CONTINUITY_MAX: f64 = 1e5;
+/// Largest `c_x` (the backbone's non-affine displacement in units of the
+/// positions' rounding level) of a continuous change of the Newton
+/// protocol. Measured (README): continuous changes reach 6.1e5 (positions of
+/// a Newton state near a soft mode are accurate to its force floor over
+/// `lambda_min`, not to `eps_mach`), jumps start at 1.8e9.
+pub const POSITION_CONTINUITY_MAX: f64 = 3e7;
+/// Widest bracket in phi, `ln(phi_u / phi_l)`, whose positions the
+/// rounding-level test judges (about 4500 ulps); wider Newton brackets are
+/// judged by the width rule.
+pub const NARROW_PHI_WIDTH: f64 = 1e-12;
+/// Widest Newton bracket in `ln phi` that the width rule judges; wider ones
+/// are unresolved.
+pub const RESOLVED_PHI_WIDTH: f64 = 1e-8;
+/// Largest non-affine velocity `c_v = u / (|Delta ln phi| max|x|)` of a
+/// continuous change under the width rule.
+pub const VELOCITY_MAX: f64 = 1e3;
 
-/// Point or jump.
+/// Point, jump or degenerate.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ChangeKind {
-    /// Continuous positions: a contact closes or opens (or a rattler joins or leaves).
+    /// Continuous, and `N_c - N_c^0` changes by one: a contact closes or
+    /// opens, or a rattler joins.
     Point,
-    /// A rearrangement: positions jump.
+    /// A rearrangement, a collapse or a re-jamming: P or positions jump.
     Jump,
+    /// Continuous, but `N_c - N_c^0` changes by other than one: several
+    /// events within the bracket (a few ulps of phi).
+    Degenerate,
+    /// A Newton bracket too wide (more than [`RESOLVED_PHI_WIDTH`] in
+    /// `ln phi`) to tell continuity from a small rearrangement.
+    Unresolved,
+}
+
+impl ChangeKind {
+    /// The kind's name in tables and archives.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Point => "point",
+            Self::Jump => "jump",
+            Self::Degenerate => "degenerate",
+            Self::Unresolved => "unresolved",
+        }
+    }
+}
+
+/// Which rule decided a change's kind.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum KindRule {
+    /// Continuity at the rounding level (Newton protocol, narrow bracket).
+    Rounding,
+    /// The displacement shrinks with the width, and P is continuous (Newton
+    /// protocol, a bracket between [`NARROW_PHI_WIDTH`] and
+    /// [`RESOLVED_PHI_WIDTH`]).
+    Width,
+    /// A Newton bracket wider than [`RESOLVED_PHI_WIDTH`]: no kind.
+    Unresolved,
+    /// The continuity slope of the bisection history (reference protocol).
+    Slope,
+    /// One end is unjammed (P = 0): a collapse or a re-jamming.
+    Unjammed,
+}
+
+/// What the protocol said the change was (its event label), kept beside
+/// the replay's own kind for comparison, never used to decide it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProtocolLabel {
+    /// No label (format 1.0).
+    None,
+    /// A gap closed.
+    ContactFormed,
+    /// A contact opened.
+    ContactOpened,
+    /// P jumped over the acceptance window between states ulps apart.
+    Instability,
+    /// Several contacts or rattlers changed without a jump of P.
+    Rearrangement,
+}
+
+impl ProtocolLabel {
+    fn of(event: i32) -> Self {
+        match msg::ChangeEvent::try_from(event) {
+            Ok(msg::ChangeEvent::ContactFormed) => Self::ContactFormed,
+            Ok(msg::ChangeEvent::ContactOpened) => Self::ContactOpened,
+            Ok(msg::ChangeEvent::Instability) => Self::Instability,
+            Ok(msg::ChangeEvent::Rearrangement) => Self::Rearrangement,
+            _ => Self::None,
+        }
+    }
+
+    /// The kind this label implies: one contact is a point change, an
+    /// instability a jump, a rearrangement degenerate (`None` without a
+    /// label).
+    #[must_use]
+    pub fn implied_kind(self) -> Option<ChangeKind> {
+        match self {
+            Self::None => None,
+            Self::ContactFormed | Self::ContactOpened => Some(ChangeKind::Point),
+            Self::Instability => Some(ChangeKind::Jump),
+            Self::Rearrangement => Some(ChangeKind::Degenerate),
+        }
+    }
+
+    /// The label's name.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::None => "-",
+            Self::ContactFormed => "formed",
+            Self::ContactOpened => "opened",
+            Self::Instability => "instability",
+            Self::Rearrangement => "rearrangement",
+        }
+    }
 }
 
 /// One classified change.
@@ -43,14 +219,20 @@ pub struct ClassifiedChange {
     pub from_state: u64,
     /// Upper ladder state.
     pub to_state: u64,
-    /// Point or jump.
+    /// Point, jump or degenerate.
     pub kind: ChangeKind,
+    /// The rule that decided it.
+    pub rule: KindRule,
+    /// The protocol's own label (not used for the kind).
+    pub protocol_label: ProtocolLabel,
     /// Bracket ends' pressures.
     pub pressure_lower: f64,
     /// Upper end.
     pub pressure_upper: f64,
-    /// Final relative width.
+    /// Final relative width in P.
     pub relative_width: f64,
+    /// Relative width in phi, `ln(phi_u / phi_l)`.
+    pub phi_width: f64,
     /// Contacts added / removed.
     pub added: usize,
     /// Removed.
@@ -59,39 +241,222 @@ pub struct ClassifiedChange {
     pub rattlers_left: usize,
     /// Became rattlers.
     pub rattlers_entered: usize,
-    /// Largest non-affine displacement across the bracket.
+    /// Largest non-affine displacement across the bracket (as recorded).
     pub max_displacement: f64,
     /// The continuity slope (NaN with fewer than two steps).
     pub slope: f64,
+    /// `c_P`: the pressure's discontinuity in units of its rounding level
+    /// (NaN when an end lacks its state or moduli).
+    pub continuity_pressure: f64,
+    /// `c_x`: the backbone's largest non-affine displacement, mean
+    /// translation removed, in units of the positions' rounding level (NaN
+    /// when an end lacks positions).
+    pub continuity_positions: f64,
+    /// `c_v = u / (|Delta ln phi| max|x|)`: the same displacement per unit
+    /// width (the width rule's statistic).
+    pub continuity_velocity: f64,
     /// `DeltaG = G(P*+) - G(P*-)`, from the bracket's end states.
     pub delta_g: f64,
+    /// `N_c - N_c^0` before the change.
+    pub excess_before: i32,
+    /// The protocol stopped bracketing its interval here
+    /// (`max_changes_per_interval`) while the networks still differed.
+    pub interval_truncated: bool,
+    /// The bisection hit its step cap before the bracket reached its width.
+    pub bracket_step_cap: bool,
     /// `N_c - N_c^0` after the change.
     pub excess_after: i32,
 }
 
-/// Classifies one change.
+/// The two continuity statistics `(c_P, c_x)` of a bracket (module docs).
 #[must_use]
-pub fn classify(c: &msg::ContactChange) -> ClassifiedChange {
-    let (w, u) = (&c.history_rel_width, &c.history_max_displacement);
-    let slope =
-        if w.len() >= 2 && u.len() == w.len() && w[0] > 0.0 && *w.last().unwrap_or(&0.0) > 0.0 {
-            let (w0, w1, u0, u1) = (w[0], w[w.len() - 1], u[0], u[u.len() - 1]);
-            if u0 > 0.0 && u1 > 0.0 && w1 < w0 {
-                (u1 / u0).ln() / (w1 / w0).ln()
-            } else {
-                f64::NAN
-            }
-        } else {
-            f64::NAN
-        };
-    let disp = c.max_nonaffine_displacement;
-    let window_jump = c.upper.as_ref().is_some_and(|s| {
-        s.pressure_target == c.lower.as_ref().map_or(f64::NAN, |l| l.pressure_target)
-    }) && c.relative_width > 0.0;
-    let kind = if window_jump || disp >= JUMP_DISPLACEMENT_MIN || slope < POINT_SLOPE_MIN {
-        ChangeKind::Jump
+pub fn continuity(
+    lower: &msg::PackingState,
+    upper: &msg::PackingState,
+    bulk_lower: f64,
+    bulk_upper: f64,
+    alpha: f64,
+) -> (f64, f64) {
+    let dlnphi = (upper.phi / lower.phi).ln();
+    let dp = upper.pressure - lower.pressure;
+    let (b_lo, b_hi) = (bulk_lower * dlnphi, bulk_upper * dlnphi);
+    let (b_lo, b_hi) = (b_lo.min(b_hi), b_lo.max(b_hi));
+    let r_p = if dp < b_lo {
+        b_lo - dp
+    } else if dp > b_hi {
+        dp - b_hi
     } else {
-        ChangeKind::Point
+        0.0
+    };
+    let u_p = pressure_rounding(lower, alpha).max(pressure_rounding(upper, alpha));
+    let c_p = if bulk_lower.is_finite() && bulk_upper.is_finite() {
+        r_p / u_p
+    } else {
+        f64::NAN
+    };
+    (c_p, position_jump(lower, upper))
+}
+
+/// `u_P = eps_mach sum_contacts (L U'' r + |U'| r) / (d L^d)` over the
+/// state's backbone contacts.
+fn pressure_rounding(s: &msg::PackingState, alpha: f64) -> f64 {
+    let d = s.dim as usize;
+    let l = s.box_len;
+    let mut sum = 0.0;
+    for (&i, &j) in s.contact_i.iter().zip(&s.contact_j) {
+        let (i, j) = (i as usize, j as usize);
+        let (Some(r), Some(&si), Some(&sj)) = (
+            separation(s, i, j).map(|v| norm(&v)),
+            s.diameters.get(i),
+            s.diameters.get(j),
+        ) else {
+            continue;
+        };
+        let sigma = 0.5 * (si + sj);
+        let delta = (1.0 - r / sigma).max(0.0);
+        let u1 = delta.powf(alpha - 1.0) / sigma;
+        let u2 = (alpha - 1.0) * delta.powf(alpha - 2.0) / (sigma * sigma);
+        sum += (l * u2 + u1) * r;
+    }
+    f64::EPSILON * sum / (d as f64 * l.powi(d as i32))
+}
+
+/// `x_i - x_j` with Lees-Edwards minimum image (PHYSICS.md 1).
+fn separation(s: &msg::PackingState, i: usize, j: usize) -> Option<[f64; 3]> {
+    let d = s.dim as usize;
+    let xi = s.positions.get(i * d..(i + 1) * d)?;
+    let xj = s.positions.get(j * d..(j + 1) * d)?;
+    let mut v = [0.0; 3];
+    for a in 0..d {
+        v[a] = xi[a] - xj[a];
+    }
+    Some(min_image(v, d, s.box_len, s.strain))
+}
+
+fn min_image(mut v: [f64; 3], d: usize, l: f64, strain: f64) -> [f64; 3] {
+    let n = (v[1] / l).round();
+    v[1] -= n * l;
+    v[0] -= n * strain * l;
+    v[0] -= l * (v[0] / l).round();
+    if d == 3 {
+        v[2] -= l * (v[2] / l).round();
+    }
+    v
+}
+
+fn norm(v: &[f64; 3]) -> f64 {
+    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+}
+
+/// `c_x`: largest backbone non-affine displacement, mean translation
+/// removed, over `eps_mach max|x|`.
+fn position_jump(lower: &msg::PackingState, upper: &msg::PackingState) -> f64 {
+    let d = lower.dim as usize;
+    let n = lower.positions.len() / d.max(1);
+    if d == 0 || upper.dim != lower.dim || upper.positions.len() != lower.positions.len() {
+        return f64::NAN;
+    }
+    let rattler = |s: &msg::PackingState, i: u32| s.rattlers.binary_search(&i).is_ok();
+    let scale = upper.box_len / lower.box_len;
+    let mut na: Vec<[f64; 3]> = Vec::with_capacity(n);
+    let mut mean = [0.0; 3];
+    for i in 0..n {
+        if rattler(lower, i as u32) || rattler(upper, i as u32) {
+            continue;
+        }
+        let mut v = [0.0; 3];
+        for a in 0..d {
+            v[a] = upper.positions[i * d + a] - scale * lower.positions[i * d + a];
+        }
+        let v = min_image(v, d, upper.box_len, upper.strain);
+        for a in 0..d {
+            mean[a] += v[a];
+        }
+        na.push(v);
+    }
+    if na.is_empty() {
+        return f64::NAN;
+    }
+    for m in mean.iter_mut() {
+        *m /= na.len() as f64;
+    }
+    let largest = na
+        .iter()
+        .map(|v| norm(&[v[0] - mean[0], v[1] - mean[1], v[2] - mean[2]]))
+        .fold(0.0, f64::max);
+    let x_max = lower
+        .positions
+        .iter()
+        .chain(&upper.positions)
+        .fold(0.0f64, |m, x| m.max(x.abs()));
+    largest / (f64::EPSILON * x_max)
+}
+
+/// The continuity slope of a bisection history (NaN with fewer than two
+/// usable steps).
+fn history_slope(c: &msg::ContactChange) -> f64 {
+    let (w, u) = (&c.history_rel_width, &c.history_max_displacement);
+    if w.len() >= 2 && u.len() == w.len() && w[0] > 0.0 && *w.last().unwrap_or(&0.0) > 0.0 {
+        let (w0, w1, u0, u1) = (w[0], w[w.len() - 1], u[0], u[u.len() - 1]);
+        if u0 > 0.0 && u1 > 0.0 && w1 < w0 {
+            return (u1 / u0).ln() / (w1 / w0).ln();
+        }
+    }
+    f64::NAN
+}
+
+/// Classifies one change of a recording with header `header` (its protocol
+/// chooses the rule, its alpha the rounding level).
+#[must_use]
+pub fn classify(c: &msg::ContactChange, header: &msg::RunHeader) -> ClassifiedChange {
+    let slope = history_slope(c);
+    let disp = c.max_nonaffine_displacement;
+    let bulk = |m: &Option<msg::Moduli>| m.as_ref().map_or(f64::NAN, |m| m.bulk);
+    let (c_p, c_x) = match (&c.lower, &c.upper) {
+        (Some(l), Some(u)) => continuity(
+            l,
+            u,
+            bulk(&c.lower_moduli),
+            bulk(&c.upper_moduli),
+            header.alpha,
+        ),
+        _ => (f64::NAN, f64::NAN),
+    };
+    let pressure = |s: &Option<msg::PackingState>| s.as_ref().map_or(f64::NAN, |s| s.pressure);
+    let phi = |s: &Option<msg::PackingState>| s.as_ref().map_or(f64::NAN, |s| s.phi);
+    let excess = |s: &Option<msg::PackingState>| s.as_ref().map_or(0, |s| s.excess_contacts);
+    let (p_lo, p_hi) = (pressure(&c.lower), pressure(&c.upper));
+    let phi_width = (phi(&c.upper) / phi(&c.lower)).ln();
+    let (excess_before, excess_after) = (excess(&c.lower), excess(&c.upper));
+    let one_event = (excess_after - excess_before).abs() == 1;
+    let velocity = c_x * f64::EPSILON / phi_width.abs();
+    let newton = header.protocol == msg::Protocol::Newton as i32;
+    let (rule, continuous) = if !(p_lo > 0.0 && p_hi > 0.0) {
+        (KindRule::Unjammed, false)
+    } else if newton && phi_width.abs() <= NARROW_PHI_WIDTH && c_p.is_finite() && c_x.is_finite() {
+        (
+            KindRule::Rounding,
+            c_p <= PRESSURE_CONTINUITY_MAX && c_x <= POSITION_CONTINUITY_MAX,
+        )
+    } else if newton && phi_width.abs() <= RESOLVED_PHI_WIDTH && c_p.is_finite() && c_x.is_finite()
+    {
+        (
+            KindRule::Width,
+            c_p <= PRESSURE_CONTINUITY_MAX && velocity <= VELOCITY_MAX,
+        )
+    } else if newton {
+        (KindRule::Unresolved, false)
+    } else {
+        (
+            KindRule::Slope,
+            disp < JUMP_DISPLACEMENT_MIN && !(slope < POINT_SLOPE_MIN),
+        )
+    };
+    let kind = match (continuous, one_event) {
+        _ if rule == KindRule::Unresolved => ChangeKind::Unresolved,
+        (false, _) => ChangeKind::Jump,
+        (true, true) => ChangeKind::Point,
+        (true, false) => ChangeKind::Degenerate,
     };
     let g = |m: &Option<msg::Moduli>| m.as_ref().map_or(f64::NAN, |m| m.g);
     ClassifiedChange {
@@ -99,22 +464,219 @@ pub fn classify(c: &msg::ContactChange) -> ClassifiedChange {
         from_state: c.from_state_index,
         to_state: c.to_state_index,
         kind,
-        pressure_lower: c.lower.as_ref().map_or(f64::NAN, |s| s.pressure),
-        pressure_upper: c.upper.as_ref().map_or(f64::NAN, |s| s.pressure),
+        rule,
+        protocol_label: ProtocolLabel::of(c.event),
+        pressure_lower: p_lo,
+        pressure_upper: p_hi,
         relative_width: c.relative_width,
+        phi_width,
         added: c.added_i.len(),
         removed: c.removed_i.len(),
         rattlers_left: c.rattlers_left.len(),
         rattlers_entered: c.rattlers_entered.len(),
         max_displacement: disp,
         slope,
+        continuity_pressure: c_p,
+        continuity_positions: c_x,
+        continuity_velocity: velocity,
         delta_g: g(&c.upper_moduli) - g(&c.lower_moduli),
-        excess_after: c.upper.as_ref().map_or(0, |s| s.excess_contacts),
+        excess_before,
+        excess_after,
+        interval_truncated: c.interval_truncated,
+        bracket_step_cap: c.bracket_step_cap,
     }
 }
 
 /// Classifies every change of a trajectory.
 #[must_use]
 pub fn changes(t: &Trajectory) -> Vec<ClassifiedChange> {
-    t.changes.iter().map(classify).collect()
+    t.changes.iter().map(|c| classify(c, &t.header)).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const L: f64 = 4.0;
+
+    /// Two small disks in contact along x with overlap `delta` (a 2D state
+    /// of box `L`), pressure `p`, `N_c - N_c^0 = excess`.
+    fn state(delta: f64, scale: f64, p: f64, excess: i32) -> msg::PackingState {
+        let r = 1.0 - delta;
+        let positions = vec![1.0, 1.0, 1.0 + r, 1.0, 3.0, 3.0];
+        msg::PackingState {
+            dim: 2,
+            box_len: L * scale,
+            phi: 0.8 / (scale * scale),
+            pressure: p,
+            positions: positions.iter().map(|x| x * scale).collect(),
+            diameters: vec![1.0, 1.0, 1.4],
+            contact_i: vec![0],
+            contact_j: vec![1],
+            rattlers: vec![2],
+            excess_contacts: excess,
+            ..Default::default()
+        }
+    }
+
+    fn change(lo: msg::PackingState, up: msg::PackingState, b: (f64, f64)) -> msg::ContactChange {
+        let m = |bulk: f64| msg::Moduli {
+            bulk,
+            ..Default::default()
+        };
+        msg::ContactChange {
+            lower: Some(lo),
+            upper: Some(up),
+            lower_moduli: Some(m(b.0)),
+            upper_moduli: Some(m(b.1)),
+            ..Default::default()
+        }
+    }
+
+    fn newton() -> msg::RunHeader {
+        msg::RunHeader {
+            alpha: 2.0,
+            dim: 2,
+            protocol: msg::Protocol::Newton as i32,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn pressure_rounding_level_is_the_closed_form_for_one_contact() {
+        let delta = 1e-7;
+        let s = state(delta, 1.0, 1e-8, 0);
+        // alpha = 2: U'' = 1/sigma^2 = 1, |U'| = delta/sigma; r = 1 - delta.
+        let r = 1.0 - delta;
+        let expected = f64::EPSILON * (L * r + delta * r) / (2.0 * L * L);
+        let got = pressure_rounding(&s, 2.0);
+        assert!((got / expected - 1.0).abs() < 1e-12, "{got} vs {expected}");
+        // alpha = 3: U'' = 2 delta, |U'| = delta^2.
+        let expected3 = f64::EPSILON * (L * 2.0 * delta * r + delta * delta * r) / (2.0 * L * L);
+        let got3 = pressure_rounding(&s, 3.0);
+        // delta from positions carries eps / delta = 2e-9 of rounding.
+        assert!(
+            (got3 / expected3 - 1.0).abs() < 1e-8,
+            "{got3} vs {expected3}"
+        );
+    }
+
+    #[test]
+    fn rounding_rule_on_constructed_brackets() {
+        let p = 1e-6;
+        let b = 0.3;
+        // Two ulps of phi apart: the upper end is the lower one compressed
+        // affinely, P follows B d ln phi.
+        let scale = 1.0 - 2.0 * f64::EPSILON;
+        let dlnphi = -2.0 * scale.ln();
+        let lo = state(1e-6, 1.0, p, 0);
+        let up = |excess: i32, dp: f64, kick: f64| {
+            let mut s = state(1e-6, scale, p + b * dlnphi + dp, excess);
+            s.positions[0] += kick;
+            s
+        };
+        let point = classify(&change(lo.clone(), up(1, 0.0, 0.0), (b, b)), &newton());
+        assert_eq!(
+            (point.kind, point.rule),
+            (ChangeKind::Point, KindRule::Rounding)
+        );
+        assert!(point.continuity_pressure <= 1.0, "{point:?}");
+        assert!(point.continuity_positions <= 16.0, "{point:?}");
+        // The same two ends without the B d ln phi term are still continuous
+        // if B jumps across the change to cover it (slopes on either side).
+        let covered = classify(
+            &change(lo.clone(), up(-1, -b * dlnphi, 0.0), (0.0, b)),
+            &newton(),
+        );
+        assert_eq!(covered.kind, ChangeKind::Point);
+        // A relative jump of 1e-3 in P at fixed positions: a jump (P's
+        // rounding level here is 2.8e-11 P, so c_P = 3.6e7).
+        let p_jump = classify(&change(lo.clone(), up(1, 1e-3 * p, 0.0), (b, b)), &newton());
+        assert_eq!(p_jump.kind, ChangeKind::Jump);
+        let u_p = f64::EPSILON * L / (2.0 * L * L);
+        assert!((p_jump.continuity_pressure * u_p / (1e-3 * p) - 1.0).abs() < 1e-3);
+        // A particle moved by 1e-6 sigma: a jump.
+        let x_jump = classify(&change(lo.clone(), up(1, 0.0, 1e-6), (b, b)), &newton());
+        assert_eq!(x_jump.kind, ChangeKind::Jump);
+        assert!(x_jump.continuity_positions > 1e8);
+        // A rattler's move does not count.
+        let mut rattler_moved = up(1, 0.0, 0.0);
+        rattler_moved.positions[4] += 0.1;
+        let r = classify(&change(lo.clone(), rattler_moved, (b, b)), &newton());
+        assert_eq!(r.kind, ChangeKind::Point);
+        // Continuous, but two events at once: degenerate; none: degenerate.
+        for excess in [2, 0, -2] {
+            let d = classify(&change(lo.clone(), up(excess, 0.0, 0.0), (b, b)), &newton());
+            assert_eq!(d.kind, ChangeKind::Degenerate, "excess {excess}");
+        }
+        // A collapse and a re-jamming are jumps whatever the statistics.
+        let mut collapsed = up(-1, 0.0, 0.0);
+        collapsed.pressure = 0.0;
+        let c = classify(&change(lo.clone(), collapsed, (b, 0.0)), &newton());
+        assert_eq!((c.kind, c.rule), (ChangeKind::Jump, KindRule::Unjammed));
+        let mut unjammed = lo.clone();
+        unjammed.pressure = 0.0;
+        let j = classify(&change(unjammed, up(1, 0.0, 0.0), (0.0, b)), &newton());
+        assert_eq!((j.kind, j.rule), (ChangeKind::Jump, KindRule::Unjammed));
+        // A bracket wider than the rounding test's range but resolved: the
+        // displacement must shrink with the width (1e-6 sigma_s across
+        // d ln phi = 2e-9 in a box of 4: c_v = 62), and P be continuous with
+        // the width allowed for exactly.
+        let s_wide = 1.0 - 1e-9;
+        let dl_wide = -2.0 * f64::ln(s_wide);
+        let wide_up = |dp: f64, kick: f64| {
+            let mut s = state(1e-6, s_wide, p + b * dl_wide + dp, 1);
+            s.positions[0] += kick;
+            s
+        };
+        let kick = 1e-6;
+        let wide = classify(&change(lo.clone(), wide_up(0.0, kick), (b, b)), &newton());
+        assert_eq!((wide.kind, wide.rule), (ChangeKind::Point, KindRule::Width));
+        // Half the kick after the mean translation is removed; max|x| = 3.
+        let expected_v = 0.5 * kick / (dl_wide * 3.0);
+        assert!(
+            (wide.continuity_velocity / expected_v - 1.0).abs() < 0.05,
+            "{wide:?}"
+        );
+        let wide_p = classify(
+            &change(lo.clone(), wide_up(1e-3 * p, kick), (b, b)),
+            &newton(),
+        );
+        assert_eq!(
+            (wide_p.kind, wide_p.rule),
+            (ChangeKind::Jump, KindRule::Width)
+        );
+        let wide_x = classify(&change(lo.clone(), wide_up(0.0, 1e-3), (b, b)), &newton());
+        assert_eq!(
+            (wide_x.kind, wide_x.rule),
+            (ChangeKind::Jump, KindRule::Width)
+        );
+        // Wider still: unresolved.
+        let mut too_wide = state(1e-6, 0.999, p, 1);
+        too_wide.pressure = p * 1.002;
+        let u = classify(&change(lo.clone(), too_wide, (b, b)), &newton());
+        assert_eq!(
+            (u.kind, u.rule),
+            (ChangeKind::Unresolved, KindRule::Unresolved)
+        );
+        // A reference recording always uses the slope rule.
+        let mut reference = newton();
+        reference.protocol = msg::Protocol::Reference as i32;
+        let rf = classify(&change(lo, up(1, 0.0, 0.0), (b, b)), &reference);
+        assert_eq!(rf.rule, KindRule::Slope);
+    }
+
+    #[test]
+    fn mean_translation_is_removed_and_the_minimum_image_taken() {
+        let lo = state(1e-6, 1.0, 1e-6, 0);
+        let mut up = lo.clone();
+        up.excess_contacts = 1;
+        // Every backbone particle translated by 1e-3, one across the boundary.
+        for i in 0..2 {
+            up.positions[2 * i] += 1e-3;
+        }
+        up.positions[1] += L;
+        let (_, c_x) = continuity(&lo, &up, 0.3, 0.3, 2.0);
+        assert!(c_x <= 1e3, "c_x {c_x}");
+    }
 }

@@ -1,7 +1,11 @@
 //! `G = G_f + G_r` along one trajectory (PHYSICS.md 7): `G_r(P)` is the sum of
 //! the jumps `DeltaG` of the changes below `P` (jump changes always; point
 //! changes too unless excluded), `G_f = G - G_r` the continuous variation
-//! along families. `DeltaG` is taken from the bracket's end states (the state
+//! along families. Degenerate changes (several events within ulps, positions
+//! continuous) count as point changes here: `--exclude-point` leaves out both;
+//! unresolved changes (a Newton bracket too wide to judge) always count, as
+//! jumps do.
+//! `DeltaG` is taken from the bracket's end states (the state
 //! just above minus the state just below `P*`), which are 1e-4 apart in P.
 
 use super::{ChangeKind, ClassifiedChange, Trajectory};
@@ -39,7 +43,9 @@ pub fn decompose(
             let g_r: f64 = changes
                 .iter()
                 .filter(|c| c.to_state <= s.index)
-                .filter(|c| include_point || c.kind == ChangeKind::Jump)
+                .filter(|c| {
+                    include_point || matches!(c.kind, ChangeKind::Jump | ChangeKind::Unresolved)
+                })
                 .map(|c| c.delta_g)
                 .filter(|d| d.is_finite())
                 .fold(0.0, |a, d| a + d);

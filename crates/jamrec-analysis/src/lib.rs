@@ -23,7 +23,9 @@ mod group;
 mod trajectory;
 
 pub use changes::{
-    ChangeKind, ClassifiedChange, JUMP_DISPLACEMENT_MIN, POINT_SLOPE_MIN, changes, classify,
+    ChangeKind, ClassifiedChange, JUMP_DISPLACEMENT_MIN, KindRule, NARROW_PHI_WIDTH,
+    POINT_SLOPE_MIN, POSITION_CONTINUITY_MAX, PRESSURE_CONTINUITY_MAX, ProtocolLabel,
+    RESOLVED_PHI_WIDTH, VELOCITY_MAX, changes, classify, continuity,
 };
 pub use decompose::{Decomposed, decompose};
 pub use ensemble::{GridPoint, GroupKey, MeanSe, grid, mean_se, p_minus};

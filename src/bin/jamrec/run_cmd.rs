@@ -359,16 +359,16 @@ pub fn run(args: RunArgs) -> Result<(), Failure> {
             }
             let mut text = table::render(&summary, plan.params.protocol.numeric_g);
             if let Ok(a) = jamrec::analysis::analyze(&live.borrow(), true) {
-                let points = a
-                    .changes
-                    .iter()
-                    .filter(|c| c.kind == jamrec::analysis::ChangeKind::Point)
-                    .count();
+                let n = |k: jamrec::analysis::ChangeKind| {
+                    a.changes.iter().filter(|c| c.kind == k).count()
+                };
                 text.push_str(&format!(
-                    "{} geometrical families; contact changes: {} point, {} jump{}\n",
+                    "{} geometrical families; contact changes: {} point, {} jump, {} degenerate, {} unresolved{}\n",
                     a.families.len(),
-                    points,
-                    a.changes.len() - points,
+                    n(jamrec::analysis::ChangeKind::Point),
+                    n(jamrec::analysis::ChangeKind::Jump),
+                    n(jamrec::analysis::ChangeKind::Degenerate),
+                    n(jamrec::analysis::ChangeKind::Unresolved),
                     a.p_minus.map_or(String::new(), |p| format!(
                         "; the onset family's G turns negative at P_- = {p:.4e}"
                     ))

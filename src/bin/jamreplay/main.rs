@@ -36,7 +36,7 @@ pub struct Common {
     /// Recordings (.mcap, .mcap.partial) or directories of them
     #[arg(required = true, value_name = "RUNS")]
     pub runs: Vec<PathBuf>,
-    /// Leave point changes out of G_r (PHYSICS.md 7 offers this for alpha > 2)
+    /// Leave point (and degenerate) changes out of G_r (PHYSICS.md 7 offers this for alpha > 2)
     #[arg(long)]
     pub exclude_point: bool,
     /// Fail (exit 2) on a damaged or unreadable recording instead of using
@@ -60,7 +60,7 @@ pub struct Table {
 enum Command {
     /// Geometrical families of each trajectory
     Families(Table),
-    /// Contact changes, classified point or jump, with DeltaG
+    /// Contact changes, classified point, jump or degenerate from the end states, with DeltaG
     Changes(Table),
     /// G = G_f + G_r on every accepted state
     Decompose(Table),

@@ -66,6 +66,8 @@ struct Families {
 struct Changes<'a> {
     n_point: usize,
     n_jump: usize,
+    n_degenerate: usize,
+    n_unresolved: usize,
     changes: &'a [ClassifiedChange],
 }
 
@@ -167,12 +169,14 @@ fn run_json(which: TableKind, r: &Loaded) -> anyhow::Result<Value> {
             },
         )),
         TableKind::Changes => {
-            let (n_point, n_jump) = point_jump(&a.changes);
+            let (n_point, n_jump, n_degenerate, n_unresolved) = count_kinds(&a.changes);
             to_value(&RunView::of(
                 r,
                 Changes {
                     n_point,
                     n_jump,
+                    n_degenerate,
+                    n_unresolved,
                     changes: &a.changes,
                 },
             ))
@@ -198,10 +202,15 @@ fn run_json(which: TableKind, r: &Loaded) -> anyhow::Result<Value> {
     }
 }
 
-/// Numbers of point and jump changes.
-fn point_jump(c: &[ClassifiedChange]) -> (usize, usize) {
-    let points = c.iter().filter(|x| x.kind == ChangeKind::Point).count();
-    (points, c.len() - points)
+/// Numbers of point, jump, degenerate and unresolved changes.
+fn count_kinds(c: &[ClassifiedChange]) -> (usize, usize, usize, usize) {
+    let n = |k: ChangeKind| c.iter().filter(|x| x.kind == k).count();
+    (
+        n(ChangeKind::Point),
+        n(ChangeKind::Jump),
+        n(ChangeKind::Degenerate),
+        n(ChangeKind::Unresolved),
+    )
 }
 
 /// A result as a JSON value (keys sorted; NaN and infinities as null).
@@ -239,6 +248,15 @@ fn list_skipped(value: &mut Value, skipped: &[Skipped]) {
 fn fmt(x: f64) -> String {
     if x.is_finite() {
         format!("{x:.4e}")
+    } else {
+        "-".into()
+    }
+}
+
+/// A number with two significant digits (`1.2e5`), `-` when not finite.
+fn short(x: f64) -> String {
+    if x.is_finite() {
+        format!("{x:.1e}")
     } else {
         "-".into()
     }
@@ -285,30 +303,46 @@ fn table(which: TableKind, runs: &[Loaded]) -> String {
         }
         TableKind::Changes => {
             for r in runs {
-                let (n_point, n_jump) = point_jump(&r.analysis.changes);
-                let _ = writeln!(o, "{}: {n_point} point, {n_jump} jump", run_label(r));
+                let (n_point, n_jump, n_degenerate, n_unresolved) =
+                    count_kinds(&r.analysis.changes);
                 let _ = writeln!(
                     o,
-                    "{:>4} {:>6} {:>12} {:>4} {:>4} {:>10} {:>7} {:>12} {:>7}",
-                    "#", "kind", "P*", "+", "-", "max disp", "slope", "DeltaG", "Nc-Nc0"
+                    "{}: {n_point} point, {n_jump} jump, {n_degenerate} degenerate, {n_unresolved} unresolved",
+                    run_label(r)
+                );
+                let _ = writeln!(
+                    o,
+                    "{:>4} {:>10} {:>12} {:>4} {:>4} {:>10} {:>9} {:>9} {:>7} {:>12} {:>7} {:>13}",
+                    "#",
+                    "kind",
+                    "P*",
+                    "+",
+                    "-",
+                    "max disp",
+                    "c_P",
+                    "c_x",
+                    "slope",
+                    "DeltaG",
+                    "Nc-Nc0",
+                    "protocol"
                 );
                 for c in &r.analysis.changes {
-                    let kind = match c.kind {
-                        ChangeKind::Point => "point",
-                        ChangeKind::Jump => "jump",
-                    };
+                    let kind = c.kind.name();
                     let _ = writeln!(
                         o,
-                        "{:>4} {:>6} {:>12} {:>4} {:>4} {:>10} {:>7} {:>12} {:>7}",
+                        "{:>4} {:>10} {:>12} {:>4} {:>4} {:>10} {:>9} {:>9} {:>7} {:>12} {:>7} {:>13}",
                         c.change_index,
                         kind,
                         fmt(c.pressure_lower),
                         c.added,
                         c.removed,
                         fmt(c.max_displacement),
+                        short(c.continuity_pressure),
+                        short(c.continuity_positions),
                         fixed(c.slope, 2),
                         fmt(c.delta_g),
-                        c.excess_after
+                        c.excess_after,
+                        c.protocol_label.name()
                     );
                 }
             }

@@ -10,7 +10,7 @@ use super::ArchiveError;
 use super::table::Table;
 use super::{ArchiveInput, RecordingRows};
 use crate::msg;
-use crate::{ChangeKind, FittedFamily, GroupKey, analyze_group};
+use crate::{FittedFamily, GroupKey, KindRule, analyze_group};
 
 /// Every table's name, in the order its files are listed.
 pub(super) const TABLES: [&str; 7] = [
@@ -257,15 +257,27 @@ fn changes_table(members: &[&ArchiveInput<'_>]) -> Table {
     t.u64("to_state", rows.iter().map(|c| c.to_state).collect());
     t.str(
         "kind",
+        rows.iter().map(|c| c.kind.name().to_string()).collect(),
+    );
+    t.str(
+        "rule",
         rows.iter()
             .map(|c| {
-                if c.kind == ChangeKind::Point {
-                    "point"
-                } else {
-                    "jump"
+                match c.rule {
+                    KindRule::Rounding => "rounding",
+                    KindRule::Width => "width",
+                    KindRule::Unresolved => "unresolved",
+                    KindRule::Slope => "slope",
+                    KindRule::Unjammed => "unjammed",
                 }
                 .to_string()
             })
+            .collect(),
+    );
+    t.str(
+        "protocol_label",
+        rows.iter()
+            .map(|c| c.protocol_label.name().to_string())
             .collect(),
     );
     t.f64(
@@ -287,7 +299,28 @@ fn changes_table(members: &[&ArchiveInput<'_>]) -> Table {
         rows.iter().map(|c| c.max_displacement).collect(),
     );
     t.f64("slope", rows.iter().map(|c| c.slope).collect());
+    t.f64("phi_width", rows.iter().map(|c| c.phi_width).collect());
+    t.f64(
+        "continuity_pressure",
+        rows.iter().map(|c| c.continuity_pressure).collect(),
+    );
+    t.f64(
+        "continuity_positions",
+        rows.iter().map(|c| c.continuity_positions).collect(),
+    );
+    t.f64(
+        "continuity_velocity",
+        rows.iter().map(|c| c.continuity_velocity).collect(),
+    );
+    t.bool(
+        "interval_truncated",
+        rows.iter().map(|c| c.interval_truncated).collect(),
+    );
     t.f64("delta_g", rows.iter().map(|c| c.delta_g).collect());
+    t.i32(
+        "excess_before",
+        rows.iter().map(|c| c.excess_before).collect(),
+    );
     t.i32(
         "excess_after",
         rows.iter().map(|c| c.excess_after).collect(),

@@ -8,7 +8,8 @@ use crate::ChangeKind;
 /// 4. `DeltaG` across point and jump changes vs `P*`.
 pub(super) fn delta_g_changes(ctx: &FigureInputs<'_>) -> Option<Spec> {
     let mut panels = Vec::new();
-    let (mut n_point, mut n_jump, mut n_dropped) = (0usize, 0usize, 0usize);
+    let (mut n_point, mut n_jump, mut n_degenerate, mut n_unresolved, mut n_dropped) =
+        (0usize, 0usize, 0usize, 0usize, 0usize);
     for kind in ctx.kinds() {
         let mut series = Vec::new();
         for (key, members) in ctx.groups_of(kind) {
@@ -16,6 +17,8 @@ pub(super) fn delta_g_changes(ctx: &FigureInputs<'_>) -> Option<Spec> {
             for (which, marker, filled) in [
                 (ChangeKind::Point, Marker::Circle, true),
                 (ChangeKind::Jump, Marker::Triangle, false),
+                (ChangeKind::Degenerate, Marker::Square, false),
+                (ChangeKind::Unresolved, Marker::Square, true),
             ] {
                 let mut pts = Vec::new();
                 for r in members {
@@ -36,12 +39,10 @@ pub(super) fn delta_g_changes(ctx: &FigureInputs<'_>) -> Option<Spec> {
                 match which {
                     ChangeKind::Point => n_point += pts.len(),
                     ChangeKind::Jump => n_jump += pts.len(),
+                    ChangeKind::Degenerate => n_degenerate += pts.len(),
+                    ChangeKind::Unresolved => n_unresolved += pts.len(),
                 }
-                let name = if which == ChangeKind::Point {
-                    "point"
-                } else {
-                    "jump"
-                };
+                let name = which.name();
                 let mut s = Series::new(
                     color,
                     Style::Points {
@@ -75,10 +76,22 @@ pub(super) fn delta_g_changes(ctx: &FigureInputs<'_>) -> Option<Spec> {
     } else {
         String::new()
     };
+    let mut degenerate = String::new();
+    if n_degenerate > 0 {
+        degenerate += &format!(
+            ", {n_degenerate} degenerate changes (several events within the bracket, open squares)"
+        );
+    }
+    if n_unresolved > 0 {
+        degenerate += &format!(
+            ", {n_unresolved} unresolved changes (a bracket too wide to judge, filled squares)"
+        );
+    }
     let caption = format!(
         "Jump ΔG = G(P*₊) − G(P*₋) of the shear modulus across each bracketed contact change, from the bracket's two \
-         end states, vs the change pressure P* (the lower bracket end; the bracket is ~1e-4 wide in P): \
-         {n_point} point changes (filled circles), {n_jump} jump changes (open triangles).{dropped} Log x."
+         end states, vs the change pressure P* (the lower bracket end; the bracket is ~1e-4 wide in P in the reference \
+         protocol, a few ulps of phi in the Newton protocol): {n_point} point changes (filled circles), {n_jump} jump \
+         changes (open triangles){degenerate}.{dropped} Log x."
     );
     Some(Spec::new(
         "delta_g_changes",
@@ -140,7 +153,7 @@ pub(super) fn decomposition(ctx: &FigureInputs<'_>) -> Option<Spec> {
     let (mut np, mut nj) = (0, 0);
     for c in &a.changes {
         if c.pressure_lower.is_finite() && c.pressure_lower > 0.0 {
-            let jump = c.kind == ChangeKind::Jump;
+            let jump = matches!(c.kind, ChangeKind::Jump | ChangeKind::Unresolved);
             if jump {
                 nj += 1
             } else {
@@ -167,8 +180,8 @@ pub(super) fn decomposition(ctx: &FigureInputs<'_>) -> Option<Spec> {
     let title = format!("G = G_f + G_r, {}", a.trajectory.header.run_id);
     let caption = format!(
         "Decomposition G = G_f + G_r along the trajectory with the most contact changes ({}, {} changes: {np} point, \
-         {nj} jump). G_r(P) is the sum of the jumps ΔG of the changes below P (as loaded: jump changes always, point \
-         changes unless excluded), G_f = G − G_r the continuous variation along families. Vertical lines: change \
+         {nj} jump; degenerate changes are drawn and counted as point changes, unresolved ones as jumps). G_r(P) is the sum of the jumps ΔG of the changes below P (as loaded: jump changes always, point \
+         and degenerate changes unless excluded), G_f = G − G_r the continuous variation along families. Vertical lines: change \
          pressures P* (green solid: point, red dashed: jump). Log x, linear y.",
         r.path.display(),
         a.changes.len()

@@ -117,11 +117,7 @@ pub(super) fn snapshot_change_figure(ctx: &FigureInputs<'_>) -> Option<Spec> {
             format!("upper end, P = {p_up:.5e}"),
         ),
     ];
-    let kind = if cls.kind == ChangeKind::Point {
-        "point"
-    } else {
-        "jump"
-    };
+    let kind = cls.kind.name();
     let title = format!(
         "{kind} change #{} of {} at P* ≈ {}",
         cls.change_index,
@@ -150,7 +146,7 @@ pub(super) fn snapshot_change_figure(ctx: &FigureInputs<'_>) -> Option<Spec> {
         if cls.kind == ChangeKind::Point {
             ""
         } else {
-            " (no point change was available, so a jump change is shown)"
+            " (no point change was available, so another change is shown)"
         }
     );
     let subtitle = "blue: small disks · orange: large · grey: rattlers · black: contacts · green/red: contacts added/removed · purple: non-affine displacement (magnified)";

@@ -7,8 +7,8 @@ use std::path::Path;
 
 use super::*;
 use crate::{
-    ChangeKind, ClassifiedChange, StatePoint, Trajectory, analyze_ensemble, decompose, families,
-    fit_families, msg, p_minus,
+    ChangeKind, ClassifiedChange, KindRule, ProtocolLabel, StatePoint, Trajectory,
+    analyze_ensemble, decompose, families, fit_families, msg, p_minus,
 };
 
 const ALPHA: f64 = 2.5;
@@ -75,16 +75,25 @@ fn run(a: f64, n_iso: usize, n_extra: usize) -> RunAnalysis {
             from_state: n_iso as u64 - 1,
             to_state: n_iso as u64,
             kind: ChangeKind::Point,
+            rule: KindRule::Slope,
+            protocol_label: ProtocolLabel::None,
             pressure_lower: ps[n_iso - 1] * 1.5,
             pressure_upper: ps[n_iso - 1] * 1.5001,
             relative_width: 1e-4,
+            phi_width: 2e-5,
             added: 1,
             removed: 0,
             rattlers_left: 0,
             rattlers_entered: 0,
             max_displacement: 1e-6,
             slope: 1.0,
+            continuity_pressure: f64::NAN,
+            continuity_positions: f64::NAN,
+            continuity_velocity: f64::NAN,
             delta_g: 0.01,
+            excess_before: 0,
+            interval_truncated: false,
+            bracket_step_cap: false,
             excess_after: 1,
         }]
     } else {
