@@ -44,7 +44,13 @@ def kind_at(c, factor):
         return c["kind"]
     if s > factor:
         return "jump"
-    return "point" if abs(c["excess_after"] - c["excess_before"]) == 1 else "degenerate"
+    if c["kind"] in ("point", "degenerate"):
+        return c["kind"]
+    # A jump that the scaled threshold would call continuous: point if one
+    # event by the counts (the replay also checks the pairs' indices).
+    one = (c["added"] + c["removed"] == 1 and c["rattlers_left"] + c["rattlers_entered"] == 0) or (
+        c["rattlers_left"] + c["rattlers_entered"] == 1 and min(c["added"], c["removed"]) == 0)
+    return "point" if one and abs(c["excess_after"] - c["excess_before"]) == 1 else "degenerate"
 
 
 IMPLIED = {"formed": "point", "opened": "point", "instability": "jump",

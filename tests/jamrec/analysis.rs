@@ -85,7 +85,8 @@ fn change(
         lower_moduli: Some(g(g_lo)),
         upper_moduli: Some(g(g_hi)),
         added_i: vec![0; added],
-        added_j: vec![1; added],
+        // A rattler (particle 3) joins with its own contacts.
+        added_j: vec![if rattlers_left > 0 { 3 } else { 1 }; added],
         removed_i: vec![0; removed],
         removed_j: vec![2; removed],
         rattlers_left: vec![3; rattlers_left],

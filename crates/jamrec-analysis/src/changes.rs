@@ -31,11 +31,15 @@
 //!   of `|dx/d ln phi|` across ulps, which this unit absorbs; it is not
 //!   subtracted (the replay has no Hessian).
 //!
+//! An elementary event is one contact added or removed with the rattler set
+//! unchanged, or one particle joining (leaving) the backbone with only its
+//! own contacts added (removed).
+//!
 //! The change is **continuous** when `c_P` is at most
 //! [`PRESSURE_CONTINUITY_MAX`] and `c_x` at most [`POSITION_CONTINUITY_MAX`]
-//! rounding units. Then it is a **point** change when `N_c - N_c^0` changes
-//! by exactly one (a contact forms or opens, or a rattler joins with `d + 1`
-//! contacts), and **degenerate** otherwise: several events within ulps of
+//! rounding units. Then it is a **point** change when it is one elementary
+//! event and `N_c - N_c^0` changes by exactly one (a contact forms or opens,
+//! or a rattler joins with `d + 1` contacts), and **degenerate** otherwise: several events within ulps of
 //! each other, counted apart and never folded into either class. A
 //! discontinuity in P or in positions is a **jump**, and so are a collapse
 //! (the upper end at P = 0) and a re-jamming (the lower end at P = 0),
@@ -392,6 +396,25 @@ fn position_jump(lower: &msg::PackingState, upper: &msg::PackingState) -> f64 {
     largest / (f64::EPSILON * x_max)
 }
 
+/// One elementary event: a single contact added or removed with the
+/// rattler set unchanged, or a single particle joining (leaving) the
+/// backbone with only its own contacts added (removed).
+fn elementary(c: &msg::ContactChange) -> bool {
+    let (added, removed) = (c.added_i.len(), c.removed_i.len());
+    let rattlers = c.rattlers_left.len() + c.rattlers_entered.len();
+    let own = |i: &[u32], j: &[u32], p: u32| i.iter().zip(j).all(|(&a, &b)| a == p || b == p);
+    match (
+        rattlers,
+        c.rattlers_left.first(),
+        c.rattlers_entered.first(),
+    ) {
+        (0, _, _) => added + removed == 1,
+        (1, Some(&p), None) => removed == 0 && added > 0 && own(&c.added_i, &c.added_j, p),
+        (1, None, Some(&p)) => added == 0 && removed > 0 && own(&c.removed_i, &c.removed_j, p),
+        _ => false,
+    }
+}
+
 /// The continuity slope of a bisection history (NaN with fewer than two
 /// usable steps).
 fn history_slope(c: &msg::ContactChange) -> f64 {
@@ -428,7 +451,7 @@ pub fn classify(c: &msg::ContactChange, header: &msg::RunHeader) -> ClassifiedCh
     let (p_lo, p_hi) = (pressure(&c.lower), pressure(&c.upper));
     let phi_width = (phi(&c.upper) / phi(&c.lower)).ln();
     let (excess_before, excess_after) = (excess(&c.lower), excess(&c.upper));
-    let one_event = (excess_after - excess_before).abs() == 1;
+    let one_event = (excess_after - excess_before).abs() == 1 && elementary(c);
     let velocity = c_x * f64::EPSILON / phi_width.abs();
     let newton = header.protocol == msg::Protocol::Newton as i32;
     let (rule, continuous) = if !(p_lo > 0.0 && p_hi > 0.0) {
@@ -529,6 +552,8 @@ mod tests {
             upper: Some(up),
             lower_moduli: Some(m(b.0)),
             upper_moduli: Some(m(b.1)),
+            added_i: vec![0],
+            added_j: vec![1],
             ..Default::default()
         }
     }
@@ -664,6 +689,41 @@ mod tests {
         reference.protocol = msg::Protocol::Reference as i32;
         let rf = classify(&change(lo, up(1, 0.0, 0.0), (b, b)), &reference);
         assert_eq!(rf.rule, KindRule::Slope);
+    }
+
+    #[test]
+    fn elementary_events() {
+        let mut c = msg::ContactChange {
+            added_i: vec![0],
+            added_j: vec![1],
+            ..Default::default()
+        };
+        assert!(elementary(&c));
+        c.removed_i = vec![2];
+        c.removed_j = vec![3];
+        assert!(!elementary(&c), "one added and one removed");
+        // Particle 5 joins with three contacts of its own.
+        let joins = msg::ContactChange {
+            added_i: vec![1, 2, 5],
+            added_j: vec![5, 5, 7],
+            rattlers_left: vec![5],
+            ..Default::default()
+        };
+        assert!(elementary(&joins));
+        let mut other = joins.clone();
+        other.added_j[2] = 8;
+        other.added_i[2] = 7;
+        assert!(!elementary(&other), "a contact not of the joining particle");
+        let leaves = msg::ContactChange {
+            removed_i: vec![1, 4, 4],
+            removed_j: vec![4, 6, 9],
+            rattlers_entered: vec![4],
+            ..Default::default()
+        };
+        assert!(elementary(&leaves));
+        let mut two = leaves.clone();
+        two.rattlers_entered = vec![4, 6];
+        assert!(!elementary(&two), "two particles leave");
     }
 
     #[test]
