@@ -4,8 +4,8 @@ use std::path::PathBuf;
 
 use clap::Args;
 use jamrec::protocol::{
-    ProtocolError, ProtocolMode, ResumeError, RunParams, params_from_header, resume_point,
-    resume_trajectory, run_trajectory,
+    ProtocolError, ResumeError, RunParams, params_from_header, resume_point, resume_trajectory,
+    run_trajectory,
 };
 use jamrec::record::{
     FanOut, JsonlSink, McapOptions, McapSink, Message, RerunSink, RerunTargets, Sink,
@@ -13,7 +13,7 @@ use jamrec::record::{
 };
 
 use crate::paths::{resolved, same_path};
-use crate::settings::{ProtocolChoice, RunSettings};
+use crate::settings::RunSettings;
 use crate::{Failure, progress::ProgressSink, table};
 
 /// Flags of `jamrec run`: its settings ([`RunSettings`], also the keys of
@@ -79,13 +79,7 @@ fn plan(args: RunArgs) -> Result<RunPlan, Failure> {
             .over(RunSettings::load(&p).map_err(Failure::input)?),
         None => args.settings,
     };
-    let mut params = RunParams::new(
-        s.dim.unwrap_or(2),
-        s.n.unwrap_or(32),
-        s.alpha.unwrap_or(2.0),
-        s.seed.unwrap_or(1),
-    );
-    if let Some((messages, _)) = &resume {
+    let mut params = if let Some((messages, _)) = &resume {
         let header = messages.iter().find_map(|m| {
             if let Message::Header(h) = m {
                 Some(h)
@@ -95,59 +89,12 @@ fn plan(args: RunArgs) -> Result<RunPlan, Failure> {
         });
         let header =
             header.ok_or_else(|| Failure::input(ProtocolError::from(ResumeError::NoHeader)))?;
-        params = params_from_header(header).map_err(Failure::input)?;
-    }
-    if resume.is_none() {
-        let p = &mut params.protocol;
-        if let Some(v) = s.p_min {
-            p.pressure_min = v;
-        }
-        if let Some(v) = s.p_max {
-            p.pressure_max = v;
-        }
-        if let Some(v) = s.per_decade {
-            p.per_decade = v;
-        }
-        if let Some(v) = s.zeta {
-            p.zeta = v;
-        }
-        if let Some(v) = s.seed_pressure {
-            p.seed_pressure = v;
-        }
-        if let Some(v) = s.bracket_width {
-            p.bracket_rel_width = v;
-        }
-        if let Some(v) = s.dphi_initial {
-            p.dphi_initial = v;
-        }
-        if let Some(v) = s.numeric_dgamma {
-            p.numeric_dgamma = v;
-        }
-        p.numeric_g = s.numeric_g;
-        p.bracket_changes = !s.no_brackets;
-        p.secant_steps = s.secant;
-        // `--secant` is a variant of the reference protocol (FIRE trials,
-        // regula falsi steps); alone it keeps meaning what it always did.
-        p.mode = match s.protocol {
-            Some(ProtocolChoice::Newton) if p.secant_steps => {
-                return Err(Failure::input(anyhow::anyhow!(
-                    "--secant is a variant of --protocol reference (the Newton protocol steps by B)"
-                )));
-            }
-            None if p.secant_steps => ProtocolMode::Reference,
-            None | Some(ProtocolChoice::Newton) => ProtocolMode::Newton,
-            Some(ProtocolChoice::Reference) => ProtocolMode::Reference,
-        };
-        if let Some(v) = s.newton_handoff {
-            p.newton_handoff = v;
-        }
-        if let Some(v) = s.max_fire_iterations {
-            params.fire.max_iterations = v;
-        }
-        if let Some(v) = s.size_ratio {
-            params.size_ratio = v;
-        }
-    }
+        params_from_header(header).map_err(Failure::input)?
+    } else {
+        // The library's one mapping, shared with `jamrec study`.
+        s.params()
+            .map_err(|e| Failure::input(ProtocolError::from(e)))?
+    };
     params.no_timings = s.no_timings;
     if resume.is_none() {
         params.command_line = std::env::args().collect::<Vec<_>>().join(" ");

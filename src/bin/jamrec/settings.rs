@@ -1,11 +1,14 @@
 //! The settings of `jamrec run`, defined once: every field is a flag
 //! (`--per-decade`) and a key of `--config FILE.toml` (`per-decade = 3`),
 //! with the same name and the same help; only `--config` itself is no key. Flags given on the command line
-//! override the file ([`RunSettings::over`]).
+//! override the file ([`RunSettings::over`]). They become a trajectory's
+//! parameters through the library's one mapping, which `jamrec study`
+//! uses too ([`RunSettings::params`], `jamrec::protocol::Settings`).
 
 use std::path::{Path, PathBuf};
 
 use clap::{Args, ValueEnum};
+use jamrec::protocol::{InvalidParams, ProtocolMode, RunParams, Settings};
 use serde::Deserialize;
 
 /// `--protocol`. (The variants have no doc comments: clap would show them
@@ -17,6 +20,15 @@ pub(crate) enum ProtocolChoice {
     Newton,
     // FIRE to its floor, bisection in P.
     Reference,
+}
+
+impl From<ProtocolChoice> for ProtocolMode {
+    fn from(c: ProtocolChoice) -> Self {
+        match c {
+            ProtocolChoice::Newton => Self::Newton,
+            ProtocolChoice::Reference => Self::Reference,
+        }
+    }
 }
 
 /// Settings of a run: flags of `jamrec run` and keys of its config file.
@@ -137,6 +149,40 @@ impl RunSettings {
                 jsonl, out, config, seed_pressure, bracket_width, protocol, newton_handoff,
                 dphi_initial, max_fire_iterations, size_ratio;
             switches: numeric_g, force, no_timings, no_brackets, secant, quiet)
+    }
+
+    /// The settings of the trajectory, for the library's mapping.
+    #[must_use]
+    pub fn trajectory(&self) -> Settings {
+        Settings {
+            p_min: self.p_min,
+            p_max: self.p_max,
+            per_decade: self.per_decade,
+            zeta: self.zeta,
+            numeric_g: self.numeric_g,
+            numeric_dgamma: self.numeric_dgamma,
+            seed_pressure: self.seed_pressure,
+            bracket_width: self.bracket_width,
+            no_brackets: self.no_brackets,
+            secant: self.secant,
+            protocol: self.protocol.map(ProtocolMode::from),
+            newton_handoff: self.newton_handoff,
+            dphi_initial: self.dphi_initial,
+            max_fire_iterations: self.max_fire_iterations,
+            size_ratio: self.size_ratio,
+        }
+    }
+
+    /// The parameters of a new run with these settings (dimension 2, 32
+    /// particles, alpha 2 and seed 1 when not given), checked; the command
+    /// line and `no_timings` are the caller's.
+    pub fn params(&self) -> Result<RunParams, InvalidParams> {
+        self.trajectory().params(
+            self.dim.unwrap_or(2),
+            self.n.unwrap_or(32),
+            self.alpha.unwrap_or(2.0),
+            self.seed.unwrap_or(1),
+        )
     }
 
     /// The flags given that set the physics of the run (everything but the
@@ -275,6 +321,59 @@ mod tests {
         assert_eq!((s.n, s.seed), (Some(128), Some(3)));
         assert!(s.numeric_g && s.quiet && !s.force);
         assert_eq!(s.dim, None);
+    }
+
+    /// A `jamrec run` config and a study entry with the same settings give
+    /// the same parameters (the command line aside): one mapping.
+    #[test]
+    fn a_run_and_a_study_trajectory_with_the_same_settings_get_the_same_params() {
+        use jamrec::study::StudySpec;
+        for (run_keys, study_keys) in [
+            ("", ""),
+            ("protocol = \"newton\"", "protocol = \"newton\""),
+            ("protocol = \"reference\"", "protocol = \"reference\""),
+            ("secant = true", "secant = true"),
+            (
+                "secant = true\nprotocol = \"reference\"",
+                "secant = true\nprotocol = \"reference\"",
+            ),
+        ] {
+            for alpha in [2.0, 2.5] {
+                let p_min = if alpha > 2.0 { 1e-9 } else { 1e-6 };
+                let study: StudySpec = toml::from_str(&format!(
+                    "name = 't'\nout = 'o'\np_min = 1e-6\np_min_above_2 = 1e-9\np_max = 1e-3\n\
+                     per_decade = 2\nnumeric_g = true\n{study_keys}\n\
+                     [[group]]\ndim = 2\nsizes = [16]\nalphas = [{alpha:?}]\ntrajectories = 1\n"
+                ))
+                .expect("study");
+                let jobs = study.jobs(Path::new("o")).expect("jobs");
+                let job = &jobs[0].params;
+                let run: RunSettings = toml::from_str(&format!(
+                    "dim = 2\nn = 16\nalpha = {alpha:?}\nseed = {}\np-min = {p_min:e}\n\
+                     p-max = 1e-3\nper-decade = 2\nnumeric-g = true\n{run_keys}\n",
+                    job.seed
+                ))
+                .expect("run config");
+                let mut params = run.params().expect("valid");
+                params.command_line.clone_from(&job.command_line);
+                assert_eq!(&params, job, "{run_keys:?}, alpha {alpha}");
+            }
+        }
+        // Both refuse secant with the Newton protocol, with the same error.
+        let run: RunSettings =
+            toml::from_str("secant = true\nprotocol = \"newton\"").expect("run config");
+        assert_eq!(run.params(), Err(InvalidParams::SecantWithNewton));
+        let study: StudySpec = toml::from_str(
+            "name = 't'\nout = 'o'\nsecant = true\nprotocol = \"newton\"\n\
+             [[group]]\ndim = 2\nsizes = [16]\nalphas = [2.0]\ntrajectories = 1\n",
+        )
+        .expect("study");
+        assert_eq!(
+            study.jobs(Path::new("o")),
+            Err(jamrec::study::InvalidStudy::Settings {
+                reason: InvalidParams::SecantWithNewton
+            })
+        );
     }
 
     #[test]

@@ -3,7 +3,8 @@
 
 use crate::msg::{
     CompressionStep, ContactChange, DisplacementField, FireSettings, MinimizerStatus, Moduli,
-    PackingState, Phase, RunEnd, RunHeader, RunStatus, Solver, StepOutcome, format_version,
+    PackingState, Phase, Protocol, RunEnd, RunHeader, RunStatus, Solver, StepOutcome,
+    format_version,
 };
 
 use super::Message;
@@ -126,6 +127,9 @@ pub(crate) fn all() -> Vec<Message> {
         max_changes_per_interval: 64,
         max_steps_per_target: 20_000,
         secant_steps: true,
+        // Secant steps are a variant of the reference protocol (a NEWTON
+        // header with them is refused on resume).
+        protocol: Protocol::Reference as i32,
         neighbor_skin: 0.25,
         moduli: Some(crate::msg::ModuliSettings {
             dense_fallback_max: 1234,

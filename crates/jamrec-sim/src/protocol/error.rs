@@ -153,6 +153,12 @@ pub enum InvalidParams {
     /// Newton's step cap is 0.
     #[error("newton.max_steps must be at least 1")]
     NoNewtonSteps,
+    /// Secant steps with the Newton protocol: `secant` is a variant of the
+    /// reference protocol, and the Newton protocol steps by B.
+    #[error(
+        "secant is a variant of the reference protocol and cannot be combined with protocol newton (the Newton protocol steps by B)"
+    )]
+    SecantWithNewton,
     /// A FIRE setting is unusable.
     #[error(transparent)]
     Fire(#[from] FireParamsError),
@@ -202,6 +208,13 @@ pub enum ResumeError {
         /// The recorded code.
         code: i32,
     },
+    /// The header records the Newton protocol with secant steps: a hybrid
+    /// that `jamrec study` ran for `secant = true` before the protocol key,
+    /// and that no run is continued in.
+    #[error(
+        "the header records protocol NEWTON with secant_steps, a hybrid no longer run: rerun the trajectory (secant needs protocol reference)"
+    )]
+    SecantWithNewton,
     /// The header's dense-solver limit exceeds this machine's `usize`.
     #[error("the header's dense_fallback_max does not fit this machine")]
     DenseFallbackTooLarge {

@@ -123,6 +123,12 @@ pub fn params_from_header(h: &msg::RunHeader) -> Result<RunParams, ProtocolError
             ProtocolParams::for_alpha(h.alpha).newton_handoff
         },
     };
+    // `jamrec study` ran `secant = true` as a Newton + secant hybrid before
+    // it had a protocol key; validation refuses it below too, but a header
+    // says so in its own words.
+    if p.protocol.mode == ProtocolMode::Newton && p.protocol.secant_steps {
+        return Err(ResumeError::SecantWithNewton.into());
+    }
     // Format 1.1 added Newton's step cap and acceptance, 1.2 the rest.
     if h.newton_max_steps > 0 {
         p.newton.max_steps = h.newton_max_steps;
@@ -211,6 +217,8 @@ mod tests {
                 seed_pressure: 3e-7,
                 numeric_dgamma: 2e-6,
                 numeric_g: true,
+                // Secant steps need the reference protocol (validation
+                // refuses them with Newton's).
                 secant_steps: true,
                 mode: ProtocolMode::Reference,
                 newton_handoff: 0.25,
@@ -288,6 +296,30 @@ mod tests {
         // A 1.1 header with another skin (in permille) keeps it.
         h.fire.as_mut().expect("fire").neighbor_skin_permille = 400;
         assert_eq!(params_from_header(&h).expect("read").neighbors.skin, 0.4);
+    }
+
+    #[test]
+    fn a_newton_header_with_secant_steps_is_refused() {
+        // What `jamrec study` wrote for `secant = true` before the protocol key.
+        let mut h = RunParams::new(2, 32, 2.0, 1).header(5);
+        assert_eq!(h.protocol, msg::Protocol::Newton as i32);
+        h.secant_steps = true;
+        let e = params_from_header(&h).expect_err("refused");
+        assert!(
+            matches!(e, ProtocolError::Resume(ResumeError::SecantWithNewton)),
+            "{e:?}"
+        );
+        assert!(
+            e.to_string()
+                .starts_with("cannot resume: the header records protocol NEWTON with secant_steps")
+        );
+        // A reference header with secant steps is the secant protocol: read.
+        h.protocol = msg::Protocol::Reference as i32;
+        let p = params_from_header(&h).expect("read");
+        assert!(p.protocol.secant_steps && p.protocol.mode == ProtocolMode::Reference);
+        // And so is a format 1.0 header, which has no protocol field.
+        h.protocol = msg::Protocol::Unspecified as i32;
+        assert_eq!(params_from_header(&h).expect("read"), p);
     }
 
     #[test]

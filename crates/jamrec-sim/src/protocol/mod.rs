@@ -12,6 +12,7 @@ mod params;
 mod refine;
 mod resume;
 mod run;
+mod settings;
 mod state;
 
 pub use context::Counters;
@@ -23,4 +24,5 @@ pub use params::{ProtocolMode, ProtocolParams, RunParams};
 pub use refine::{Event, REFINE_ULPS, Refinement};
 pub use resume::{ResumePoint, resume_point};
 pub use run::{RunSummary, StateRow, resume_trajectory, run_trajectory};
+pub use settings::Settings;
 pub use state::{LabeledState, RelaxedState};

@@ -29,6 +29,14 @@ impl ProtocolMode {
             Self::Newton => "newton",
         }
     }
+
+    /// The mode of a CLI / config name ([`name`](Self::name)'s inverse).
+    #[must_use]
+    pub fn from_name(name: &str) -> Option<Self> {
+        [Self::Reference, Self::Newton]
+            .into_iter()
+            .find(|m| m.name() == name)
+    }
 }
 
 /// Settings of the compression protocol (PHYSICS.md 5 and 6).
@@ -67,9 +75,12 @@ pub struct ProtocolParams {
     pub numeric_dgamma: f64,
     /// Compute the numerical G at every accepted state. Default false.
     pub numeric_g: bool,
-    /// The fast protocol: after the first overshoot, regula falsi steps inside
-    /// the bracket instead of halving `dphi` (same acceptance rule). Default
-    /// false: the reference protocol of PHYSICS.md 5.
+    /// The secant variant of the reference protocol: after the first
+    /// overshoot, regula falsi steps inside the bracket instead of halving
+    /// `dphi` (same acceptance rule). Default false. Only with
+    /// [`ProtocolMode::Reference`]: the Newton protocol steps by B, and
+    /// validation refuses the combination
+    /// ([`InvalidParams::SecantWithNewton`]).
     pub secant_steps: bool,
     /// How trial states are minimized. Default [`ProtocolMode::Newton`].
     pub mode: ProtocolMode,
@@ -333,6 +344,9 @@ impl RunParams {
         if self.newton.max_steps == 0 {
             return Err(InvalidParams::NoNewtonSteps);
         }
+        if p.secant_steps && p.mode == ProtocolMode::Newton {
+            return Err(InvalidParams::SecantWithNewton);
+        }
         Ok(self.fire.validate()?)
     }
 }
@@ -393,5 +407,25 @@ mod tests {
             "invalid parameter: fire.max_iterations must be at least 1"
         );
         assert_eq!(RunParams::new(3, 64, 2.5, 7).run_id(), "d3-n64-a2500-s7");
+    }
+
+    #[test]
+    fn secant_steps_are_refused_with_the_newton_protocol() {
+        let mut r = RunParams::new(2, 32, 2.0, 1);
+        r.protocol.secant_steps = true;
+        assert_eq!(r.protocol.mode, ProtocolMode::Newton);
+        assert_eq!(r.check(), Err(InvalidParams::SecantWithNewton));
+        let m = r.validate().unwrap_err().to_string();
+        assert!(m.contains("secant") && m.contains("protocol newton"), "{m}");
+        r.protocol.mode = ProtocolMode::Reference;
+        assert_eq!(r.check(), Ok(()));
+    }
+
+    #[test]
+    fn a_mode_is_read_back_from_its_name() {
+        for m in [ProtocolMode::Reference, ProtocolMode::Newton] {
+            assert_eq!(ProtocolMode::from_name(m.name()), Some(m));
+        }
+        assert_eq!(ProtocolMode::from_name("fast"), None);
     }
 }

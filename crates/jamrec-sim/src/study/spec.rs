@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use crate::protocol::{InvalidParams, ProtocolParams, RunParams};
+use crate::protocol::{InvalidParams, ProtocolMode, RunParams, Settings};
 
 /// Why a study file is unusable.
 #[derive(Debug, thiserror::Error)]
@@ -48,6 +48,13 @@ pub enum InvalidStudy {
     /// The study has no group.
     #[error("no [[group]]")]
     NoGroups,
+    /// The study's settings do not go together (`secant` with protocol
+    /// `newton`), whatever the trajectory.
+    #[error("invalid parameter: {reason}")]
+    Settings {
+        /// What is wrong with them.
+        reason: InvalidParams,
+    },
     /// A group with no sizes, no alphas or no trajectories.
     #[error("group dim = {dim}: sizes, alphas and trajectories must be non-empty")]
     EmptyGroup {
@@ -117,7 +124,23 @@ pub struct GroupSpec {
     pub trajectories: usize,
 }
 
-/// A study file.
+/// A study file. Its keys (snake case) and their defaults; the settings
+/// keys mean what the `jamrec run` flags of the same name mean, and map to
+/// a trajectory's parameters through the same [`Settings::params`]:
+///
+/// | key | default | meaning |
+/// |---|---|---|
+/// | `name` | required | used in messages and the headers' command line |
+/// | `out` | required | output directory, relative to the study file's unless absolute |
+/// | `seed` | 1 | study seed ([`derive_seed`]) |
+/// | `p_min` | 1e-7 | lowest target pressure of the alpha = 2 trajectories |
+/// | `p_min_above_2` | 1e-10 | lowest target pressure of the alpha > 2 trajectories |
+/// | `p_max` | 1e-2 | highest target pressure |
+/// | `per_decade` | 10 | log-spaced targets per decade |
+/// | `numeric_g` | false | the numerical G at every state too |
+/// | `protocol` | `"newton"` | `"newton"` or `"reference"`, as `jamrec run --protocol` |
+/// | `secant` | false | regula falsi steps, a variant of the reference protocol: alone it selects `protocol = "reference"`; with `protocol = "newton"` the study is refused |
+/// | `[[group]]` | at least one | `dim`, `sizes`, `alphas`, `trajectories` ([`GroupSpec`]) |
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct StudySpec {
@@ -139,7 +162,12 @@ pub struct StudySpec {
     /// Numerical G at every state (default false).
     #[serde(default)]
     pub numeric_g: bool,
-    /// The fast protocol (regula falsi steps; default false).
+    /// How trial states are minimized, `"newton"` or `"reference"`
+    /// (default: as `jamrec run`, [`Settings::mode`]).
+    #[serde(default, deserialize_with = "protocol_key")]
+    pub protocol: Option<ProtocolMode>,
+    /// The secant variant of the reference protocol (regula falsi steps;
+    /// default false; refused with `protocol = "newton"`).
     #[serde(default)]
     pub secant: bool,
     /// The groups.
@@ -148,6 +176,23 @@ pub struct StudySpec {
 
 fn default_seed() -> u64 {
     1
+}
+
+/// `protocol = "newton" | "reference"`; another value or type is refused
+/// with a message that names the key and the choices.
+fn protocol_key<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<ProtocolMode>, D::Error> {
+    struct Key;
+    impl serde::de::Visitor<'_> for Key {
+        type Value = ProtocolMode;
+        fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.write_str("protocol = \"newton\" or \"reference\"")
+        }
+        fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<ProtocolMode, E> {
+            ProtocolMode::from_name(v)
+                .ok_or_else(|| E::invalid_value(serde::de::Unexpected::Str(v), &self))
+        }
+    }
+    d.deserialize_str(Key).map(Some)
 }
 
 /// One trajectory of a study.
@@ -241,12 +286,36 @@ impl StudySpec {
         Ok((spec, out))
     }
 
+    /// The settings of a trajectory of exponent `alpha`: the study's keys
+    /// (`p_min` or `p_min_above_2` by alpha), the rest not given.
+    #[must_use]
+    pub fn settings(&self, alpha: f64) -> Settings {
+        Settings {
+            p_min: if alpha > 2.0 {
+                self.p_min_above_2
+            } else {
+                self.p_min
+            },
+            p_max: self.p_max,
+            per_decade: self.per_decade,
+            numeric_g: self.numeric_g,
+            secant: self.secant,
+            protocol: self.protocol,
+            ..Settings::default()
+        }
+    }
+
     /// Expands the study into its trajectories, biggest first (N descending,
     /// then dimension, alpha, index), each validated.
     pub fn jobs(&self, out: &Path) -> Result<Vec<Job>, InvalidStudy> {
         if self.group.is_empty() {
             return Err(InvalidStudy::NoGroups);
         }
+        // Settings that do not go together are the study's fault, not a
+        // trajectory's.
+        self.settings(2.0)
+            .mode()
+            .map_err(|reason| InvalidStudy::Settings { reason })?;
         let mut jobs = Vec::new();
         for g in &self.group {
             if g.sizes.is_empty() || g.alphas.is_empty() || g.trajectories == 0 {
@@ -256,31 +325,16 @@ impl StudySpec {
                 for &alpha in &g.alphas {
                     for index in 0..g.trajectories {
                         let seed = derive_seed(self.seed, g.dim, n, index);
-                        let mut params = RunParams::new(g.dim, n, alpha, seed);
-                        let mut p = ProtocolParams::for_alpha(alpha);
-                        if alpha > 2.0 {
-                            if let Some(v) = self.p_min_above_2 {
-                                p.pressure_min = v;
-                            }
-                        } else if let Some(v) = self.p_min {
-                            p.pressure_min = v;
-                        }
-                        if let Some(v) = self.p_max {
-                            p.pressure_max = v;
-                        }
-                        if let Some(v) = self.per_decade {
-                            p.per_decade = v;
-                        }
-                        p.numeric_g = self.numeric_g;
-                        p.secant_steps = self.secant;
-                        params.protocol = p;
+                        let mut params = self
+                            .settings(alpha)
+                            .params(g.dim, n, alpha, seed)
+                            .map_err(|reason| InvalidStudy::Trajectory {
+                                dim: g.dim,
+                                n,
+                                alpha,
+                                reason,
+                            })?;
                         params.command_line = format!("jamrec study ({} #{index})", self.name);
-                        params.check().map_err(|reason| InvalidStudy::Trajectory {
-                            dim: g.dim,
-                            n,
-                            alpha,
-                            reason,
-                        })?;
                         let path = out.join(format!("{}.mcap", params.run_id()));
                         jobs.push(Job {
                             order: 0,
@@ -315,6 +369,95 @@ impl StudySpec {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A study of one trajectory, 2D N = 16 alpha `alpha`, with `keys`.
+    fn one(keys: &str, alpha: f64) -> Result<StudySpec, toml::de::Error> {
+        toml::from_str(&format!(
+            "name = 't'\nout = 'o'\n{keys}\n[[group]]\ndim = 2\nsizes = [16]\nalphas = [{alpha:?}]\ntrajectories = 1\n"
+        ))
+    }
+
+    #[test]
+    fn a_study_trajectory_gets_the_params_of_the_same_settings() {
+        let keys =
+            "p_min = 1e-6\np_min_above_2 = 1e-9\np_max = 1e-3\nper_decade = 2\nnumeric_g = true";
+        for alpha in [2.0, 2.5] {
+            for (protocol, secant, mode) in [
+                ("", "", ProtocolMode::Newton),
+                ("protocol = 'newton'", "", ProtocolMode::Newton),
+                ("protocol = 'reference'", "", ProtocolMode::Reference),
+                (
+                    "protocol = 'reference'",
+                    "secant = true",
+                    ProtocolMode::Reference,
+                ),
+                ("", "secant = true", ProtocolMode::Reference),
+            ] {
+                let spec = one(&format!("{keys}\n{protocol}\n{secant}"), alpha).expect("toml");
+                let jobs = spec.jobs(Path::new("o")).expect("jobs");
+                let job = &jobs[0];
+                let settings = Settings {
+                    p_min: Some(if alpha > 2.0 { 1e-9 } else { 1e-6 }),
+                    p_max: Some(1e-3),
+                    per_decade: Some(2),
+                    numeric_g: true,
+                    secant: !secant.is_empty(),
+                    protocol: ProtocolMode::from_name(
+                        protocol
+                            .trim_start_matches("protocol = '")
+                            .trim_end_matches('\''),
+                    ),
+                    ..Settings::default()
+                };
+                let mut want = settings
+                    .params(2, 16, alpha, job.params.seed)
+                    .expect("valid");
+                want.command_line = "jamrec study (t #0)".into();
+                assert_eq!(job.params, want, "{protocol} {secant} alpha {alpha}");
+                assert_eq!(job.params.protocol.mode, mode);
+                assert_eq!(job.params.protocol.secant_steps, !secant.is_empty());
+            }
+        }
+    }
+
+    #[test]
+    fn secant_with_the_newton_protocol_is_refused() {
+        let spec = one("protocol = 'newton'\nsecant = true", 2.0).expect("toml");
+        assert_eq!(
+            spec.jobs(Path::new("o")),
+            Err(InvalidStudy::Settings {
+                reason: InvalidParams::SecantWithNewton
+            })
+        );
+        let dir = crate::scratch::tempdir().expect("tempdir");
+        let path = dir.path().join("s.toml");
+        std::fs::write(&path, "name = 't'\nout = 'o'\nprotocol = 'newton'\nsecant = true\n[[group]]\ndim = 2\nsizes = [16]\nalphas = [2.0]\ntrajectories = 1\n").expect("write");
+        let e = StudySpec::load(&path).expect_err("refused");
+        let m = e.to_string();
+        assert!(
+            m.starts_with("invalid study ")
+                && m.contains("invalid parameter: secant is a variant of the reference protocol")
+                && m.contains("protocol newton")
+                && !m.contains('\n'),
+            "{m}"
+        );
+    }
+
+    #[test]
+    fn the_protocol_key_takes_newton_or_reference_and_names_itself_otherwise() {
+        assert_eq!(one("", 2.0).expect("toml").protocol, None);
+        assert_eq!(
+            one("protocol = 'reference'", 2.0).expect("toml").protocol,
+            Some(ProtocolMode::Reference)
+        );
+        for bad in ["protocol = 'fast'", "protocol = 3", "protocol = 'Newton'"] {
+            let m = one(bad, 2.0).expect_err(bad).message().to_string();
+            assert!(
+                m.contains("protocol = \"newton\" or \"reference\""),
+                "{bad}: {m}"
+            );
+        }
+    }
 
     #[test]
     fn seeds_are_deterministic_spread_and_independent_of_alpha() {
