@@ -61,6 +61,7 @@ pub fn locate_change<const D: usize>(
         }
         .into());
     }
+    super::run::sequential_linear_algebra();
     let potential = PowerLaw::new(params.alpha).ok_or(InvalidParams::Alpha {
         alpha: params.alpha,
     })?;

@@ -96,12 +96,25 @@ pub fn resume_trajectory<const D: usize>(
     run_inner::<D>(params, sink, Some(point))
 }
 
+/// Makes faer's linear algebra (the Hessian factorizations, the dense
+/// fallbacks, the eigensolvers) run sequentially, so that a trajectory's
+/// messages do not depend on the number of threads (rayon's, which faer
+/// takes by default: its parallel kernels split and sum in an order that
+/// depends on the thread count). The setting is process-wide, and the
+/// protocol sets it wherever it starts; parallelism is across trajectories
+/// (`jamrec study`), not within one. (faer's `rayon` feature cannot be
+/// turned off instead: features unify across the dependency tree.)
+pub(super) fn sequential_linear_algebra() {
+    faer::set_global_parallelism(faer::Par::Seq);
+}
+
 fn run_inner<const D: usize>(
     params: &RunParams,
     sink: &mut dyn Sink,
     mut resume: Option<ResumePoint<D>>,
 ) -> Result<RunSummary, ProtocolError> {
     params.validate()?;
+    sequential_linear_algebra();
     if params.dim != D {
         return Err(InvalidParams::RunEngineDim {
             dim: params.dim,
