@@ -75,12 +75,18 @@ fn temp() -> TempDir {
 
 /// Runs `jamrec ARGS` with `dir` as the current directory.
 fn jamrec(dir: &Path, args: &[&str]) -> Run {
+    jamrec_with_env(dir, args, &[])
+}
+
+/// [`jamrec`] with environment variables set for the child.
+fn jamrec_with_env(dir: &Path, args: &[&str], env: &[(&str, &str)]) -> Run {
     let Output {
         status,
         stdout,
         stderr,
     } = Command::new(JAMREC)
         .args(args)
+        .envs(env.iter().copied())
         .current_dir(dir)
         .env_remove("RUST_BACKTRACE")
         .env_remove("RUST_LIB_BACKTRACE")
@@ -614,6 +620,102 @@ fn quiet_run_prints_nothing() {
 // 3. Determinism
 // ---------------------------------------------------------------------------
 
+/// Two recordings of the same length with byte-identical data sections and
+/// the same decoded messages. (The summary repeats schema and channel
+/// records in the mcap crate's HashMap order, which varies between
+/// processes, so it is not compared byte for byte.)
+fn assert_same_mcap(a: &Path, b: &Path) {
+    let fa = fs::read(a).expect("read a");
+    let fb = fs::read(b).expect("read b");
+    assert_eq!(fa.len(), fb.len(), "the .mcap recordings differ in size");
+    let summary = mcap::Summary::read(&fa).expect("summary").expect("indexed");
+    let data_end = summary
+        .chunk_indexes
+        .iter()
+        .map(|c| c.chunk_start_offset + c.chunk_length)
+        .max()
+        .expect("chunks") as usize;
+    assert!(
+        fa[..data_end] == fb[..data_end],
+        "the .mcap data sections of {} and {} differ",
+        a.display(),
+        b.display()
+    );
+    let ra = jamrec::record::read_recording(a).expect("decode a");
+    let rb = jamrec::record::read_recording(b).expect("decode b");
+    assert_eq!(ra.messages, rb.messages);
+}
+
+/// The messages do not depend on the number of threads: faer's linear
+/// algebra runs sequentially inside the protocol (it would take rayon's
+/// threads by default). A default (Newton) run with brackets, 2D N = 16
+/// seed 3 (the golden run's settings), and a fork of it from state 2, each
+/// under `RAYON_NUM_THREADS` 1 and 2: byte-identical recordings, and the
+/// fork's messages are the full run's.
+#[test]
+fn runs_and_resumed_runs_are_identical_under_one_and_two_threads() {
+    let run_id = "d2-n16-a2000-s3";
+    let full = [
+        "run",
+        "--n",
+        "16",
+        "--seed",
+        "3",
+        "--p-min",
+        "1e-6",
+        "--p-max",
+        "1e-3",
+        "--per-decade",
+        "2",
+        "--no-timings",
+        "--quiet",
+        "--out",
+        "runs",
+    ];
+    let from = format!("runs/{run_id}.mcap");
+    let fork = [
+        "run",
+        "--resume-from",
+        from.as_str(),
+        "--from-state",
+        "2",
+        "--no-timings",
+        "--quiet",
+        "--out",
+        "fork",
+    ];
+    let dirs = [temp(), temp()];
+    for (dir, threads) in dirs.iter().zip(["1", "2"]) {
+        let env = [("RAYON_NUM_THREADS", threads)];
+        assert_success(&jamrec_with_env(dir.path(), &full, &env));
+        assert_success(&jamrec_with_env(dir.path(), &fork, &env));
+    }
+    let [one, two] = &dirs;
+    for out in ["runs", "fork"] {
+        assert_same_mcap(
+            &recording(one.path(), out, run_id),
+            &recording(two.path(), out, run_id),
+        );
+    }
+    let read = |out: &str| {
+        jamrec::record::read_recording(&recording(one.path(), out, run_id))
+            .expect("decode")
+            .messages
+    };
+    let whole = read("runs");
+    assert!(
+        whole
+            .iter()
+            .any(|m| matches!(m, jamrec::record::Message::Change(_))),
+        "the run brackets a change (Newton trials and factorizations)"
+    );
+    assert_eq!(
+        read("fork"),
+        whole,
+        "the fork gives the full run's messages"
+    );
+}
+
 #[test]
 fn no_timings_runs_are_byte_identical() {
     // The same command line (it is recorded) in two directories: two
@@ -637,25 +739,10 @@ fn no_timings_runs_are_byte_identical() {
     // and channel records in the mcap crate's HashMap order, which varies
     // between processes, so the files are compared by length, data bytes and
     // decoded messages.
-    let fa = fs::read(recording(a.path(), "runs", RUN_ID)).expect("read a");
-    let fb = fs::read(recording(b.path(), "runs", RUN_ID)).expect("read b");
-    assert_eq!(fa.len(), fb.len(), "the .mcap recordings differ in size");
-    let summary = mcap::Summary::read(&fa).expect("summary").expect("indexed");
-    let data_end = summary
-        .chunk_indexes
-        .iter()
-        .map(|c| c.chunk_start_offset + c.chunk_length)
-        .max()
-        .expect("chunks") as usize;
-    assert!(
-        fa[..data_end] == fb[..data_end],
-        "the .mcap data sections differ"
+    assert_same_mcap(
+        &recording(a.path(), "runs", RUN_ID),
+        &recording(b.path(), "runs", RUN_ID),
     );
-    let ra =
-        jamrec::record::read_recording(&recording(a.path(), "runs", RUN_ID)).expect("decode a");
-    let rb =
-        jamrec::record::read_recording(&recording(b.path(), "runs", RUN_ID)).expect("decode b");
-    assert_eq!(ra.messages, rb.messages);
     let ja = fs::read(a.path().join("copy.jsonl")).expect("read a");
     let jb = fs::read(b.path().join("copy.jsonl")).expect("read b");
     assert!(ja == jb, "the JSON Lines copies differ");
@@ -1993,6 +2080,39 @@ fn forking_a_finished_run_reproduces_its_messages() {
         "the original is untouched"
     );
     assert_no_partial(dir.path());
+}
+
+/// A recording whose header has protocol NEWTON and secant steps (the
+/// hybrid `jamrec study` ran for `secant = true` before its `protocol` key)
+/// is not continued: exit 2, one line naming the combination, nothing
+/// written.
+#[test]
+fn resume_from_a_newton_header_with_secant_steps_exits_2() {
+    use jamrec::record::{McapOptions, McapSink, Message, Sink};
+    let dir = temp();
+    finished_run(dir.path());
+    let rec = jamrec::record::read_recording(&recording(dir.path(), "runs", RUN_ID)).expect("read");
+    let path = dir.path().join("hybrid.mcap");
+    let mut sink = McapSink::create(&path, false, McapOptions::default()).expect("create");
+    for m in rec.messages {
+        let m = match m {
+            Message::Header(mut h) => {
+                assert_eq!(h.protocol, jamrec::msg::Protocol::Newton as i32);
+                h.secant_steps = true;
+                Message::Header(h)
+            }
+            other => other,
+        };
+        sink.emit(&m).expect("emit");
+    }
+    sink.finish().expect("finish");
+    let before = tree(dir.path());
+    let r = jamrec(
+        dir.path(),
+        &["run", "--resume-from", "hybrid.mcap", "--out", "fork"],
+    );
+    assert_input_error(&r, &["cannot resume", "protocol NEWTON with secant_steps"]);
+    assert_eq!(tree(dir.path()), before, "nothing written");
 }
 
 /// A fork needs a state the recording holds, and does not replace the

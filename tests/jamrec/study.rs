@@ -215,6 +215,10 @@ fn bad_study_files_exit_2_and_plan_prints_the_cost() {
             "alpha",
         ),
         ("not toml [", "malformed"),
+        (
+            "name = 'x'\nout = 'o'\nprotocol = 'fast'\n[[group]]\ndim = 2\nsizes = [16]\nalphas = [2.0]\ntrajectories = 1\n",
+            "protocol = \"newton\" or \"reference\"",
+        ),
     ];
     for (text, needle) in cases {
         std::fs::write(d.path().join("study.toml"), text).expect("write");
@@ -236,6 +240,44 @@ fn bad_study_files_exit_2_and_plan_prints_the_cost() {
         o.status.success() && out.contains("total: 6 trajectories"),
         "{out}"
     );
+}
+
+/// `secant = true` is a variant of the reference protocol: with
+/// `protocol = "newton"` the study is refused (exit 2, one line naming both
+/// keys, nothing written). Before, it silently ran a Newton + secant hybrid
+/// that `jamrec run` refuses.
+#[test]
+fn a_study_with_secant_and_the_newton_protocol_exits_2_and_writes_nothing() {
+    let d = jamrec::scratch::tempdir().expect("tempdir");
+    let text = STUDY.replace(
+        "per_decade = 2",
+        "per_decade = 2\nsecant = true\nprotocol = \"newton\"",
+    );
+    std::fs::write(d.path().join("study.toml"), &text).expect("write");
+    for args in [&[][..], &["--plan"][..]] {
+        let o = study(d.path(), args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(
+            err.starts_with("error: invalid study study.toml: invalid parameter: secant is a variant of the reference protocol")
+                && err.contains("protocol newton"),
+            "{err}"
+        );
+        assert!(o.stdout.is_empty());
+        assert!(!d.path().join("runs").exists(), "nothing written");
+    }
+    // With the reference protocol, or alone (which selects it), it plans.
+    for keys in ["secant = true\nprotocol = \"reference\"", "secant = true"] {
+        let text = STUDY.replace("per_decade = 2", &format!("per_decade = 2\n{keys}"));
+        std::fs::write(d.path().join("study.toml"), &text).expect("write");
+        let o = study(d.path(), &["--plan"]);
+        assert!(
+            o.status.success(),
+            "{keys}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
 }
 
 #[test]
