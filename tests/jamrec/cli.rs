@@ -650,8 +650,9 @@ fn assert_same_mcap(a: &Path, b: &Path) {
 /// algebra runs sequentially inside the protocol (it would take rayon's
 /// threads by default). A default (Newton) run with brackets, 2D N = 16
 /// seed 3 (the golden run's settings), and a fork of it from state 2, each
-/// under `RAYON_NUM_THREADS` 1 and 2: byte-identical recordings, and the
-/// fork's messages are the full run's.
+/// under `RAYON_NUM_THREADS` 1 and 2: recordings with byte-identical data
+/// sections and the same messages, and the fork's messages are the full
+/// run's.
 #[test]
 fn runs_and_resumed_runs_are_identical_under_one_and_two_threads() {
     let run_id = "d2-n16-a2000-s3";
