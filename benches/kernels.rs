@@ -159,6 +159,7 @@ fn status_code(s: MinimizerStatus) -> u64 {
         MinimizerStatus::IterationCap => 3,
         MinimizerStatus::Newton => 4,
         MinimizerStatus::Handoff => 5,
+        MinimizerStatus::NewtonFailed => 6,
     }
 }
 
@@ -169,6 +170,7 @@ fn status_of(c: u64) -> MinimizerStatus {
         2 => MinimizerStatus::PrecisionFloor,
         4 => MinimizerStatus::Newton,
         5 => MinimizerStatus::Handoff,
+        6 => MinimizerStatus::NewtonFailed,
         _ => MinimizerStatus::IterationCap,
     }
 }
@@ -181,6 +183,7 @@ fn status_name(s: MinimizerStatus) -> &'static str {
         MinimizerStatus::IterationCap => "cap",
         MinimizerStatus::Newton => "newton",
         MinimizerStatus::Handoff => "handoff",
+        MinimizerStatus::NewtonFailed => "newton-failed",
     }
 }
 

@@ -1558,10 +1558,48 @@ fn inspect_json_of_a_finished_run_matches_its_jsonl_copy() {
             "last_state",
             "messages",
             "metadata",
+            "newton_failed_trials",
             "path",
+            "recorded_states",
+            "run_end",
             "run_id",
-            "topics"
+            "topics",
+            "unconverged_states"
         ],
+        "{v}"
+    );
+    // The convergence counts, counted here from the JSONL copy.
+    let states = messages(&records, "/packing/state");
+    let unconverged = states
+        .iter()
+        .filter(|s| s["converged"].as_bool() != Some(true))
+        .count();
+    assert_eq!(
+        v["recorded_states"].as_u64(),
+        Some(states.len() as u64),
+        "{v}"
+    );
+    assert_eq!(
+        v["unconverged_states"].as_u64(),
+        Some(unconverged as u64),
+        "{v}"
+    );
+    let failed = messages(&records, "/compression/step")
+        .iter()
+        .filter(|s| {
+            s["minimizer_status"].as_i64()
+                == Some(jamrec::msg::MinimizerStatus::NewtonFailed as i64)
+        })
+        .count();
+    assert_eq!(
+        v["newton_failed_trials"].as_u64(),
+        Some(failed as u64),
+        "{v}"
+    );
+    let end = &messages(&records, "/run/end")[0];
+    assert_eq!(
+        v["run_end"]["message"],
+        end["message"].as_str().unwrap_or(""),
         "{v}"
     );
     assert_eq!(v["path"], file.as_str());

@@ -11,7 +11,9 @@
 //! Format 1.0: main at commit a4d7230 (the reference protocol, the only one
 //! then). Format 1.1: main at commit 3e82dfe (the Newton protocol, the
 //! default since 1.1), frozen before 1.2 recorded the neighbour and moduli
-//! settings.
+//! settings. Format 1.2: main at commit 7b76657, frozen before 1.3 recorded
+//! Newton's outcome, the NEWTON_FAILED status and whether each state is
+//! converged.
 
 use std::path::PathBuf;
 
@@ -70,4 +72,119 @@ fn golden_recording_1_1_reads_to_the_frozen_messages_and_its_settings_as_then() 
         (p.neighbors, p.moduli, p.newton),
         (d.neighbors, d.moduli, d.newton)
     );
+}
+
+#[test]
+fn golden_recording_1_2_reads_to_the_frozen_messages_without_the_1_3_fields() {
+    let header = golden(2);
+    assert_eq!(header.protocol, msg::Protocol::Newton as i32);
+    // 1.2 recorded its settings.
+    assert!(header.neighbor_skin > 0.0 && header.moduli.is_some());
+    let p = params_from_header(&header).expect("parameters");
+    assert_eq!(p.protocol.mode, ProtocolMode::Newton);
+    // The 1.3 fields read as their defaults: Newton's outcome "not tried",
+    // converged false (older files cannot say), no counts at the end.
+    let rec = read_recording(&dir(2).join("d2-n16-a2000-s3.mcap")).expect("reads");
+    for m in &rec.messages {
+        match m {
+            Message::State(s) => {
+                assert_eq!(s.newton_outcome, msg::NewtonOutcome::NotTried as i32);
+                assert!(!s.converged);
+            }
+            Message::Step(s) => {
+                assert_eq!(s.newton_outcome, msg::NewtonOutcome::NotTried as i32);
+                assert_ne!(
+                    s.minimizer_status,
+                    msg::MinimizerStatus::NewtonFailed as i32
+                );
+            }
+            Message::End(e) => assert_eq!((e.n_newton_failed, e.n_unconverged_states), (0, 0)),
+            _ => {}
+        }
+    }
+}
+
+/// Format 1.3 on a fresh run of the golden parameters: every recorded state
+/// says whether it is converged and how its Newton solve ended, and the run
+/// end's counts equal the counts over the messages, made here.
+#[test]
+fn format_1_3_records_newton_outcomes_and_counts_them_at_the_end() {
+    let mut p = RunParams::new(2, 16, 2.0, 3);
+    p.protocol.pressure_min = 1e-6;
+    p.protocol.pressure_max = 1e-3;
+    p.protocol.per_decade = 2;
+    let mut memory = jamrec::record::MemorySink::new();
+    jamrec::protocol::run_trajectory::<2>(&p, &mut memory).expect("run");
+    let m = memory.messages();
+    let (mut states, mut unconverged, mut failed) = (0u64, 0u64, 0u64);
+    let mut check = |s: &msg::PackingState| {
+        states += 1;
+        let newton = s.minimizer_status == msg::MinimizerStatus::Newton as i32;
+        let unjammed = s.minimizer_status == msg::MinimizerStatus::Unjammed as i32;
+        // Converged exactly when the backbone's force balance is within 4
+        // floors (recomputed here from the recorded ratios) or it is
+        // unjammed; Newton's outcome agrees with its status.
+        let balanced = !(s.max_force_ratio > 4.0 * s.force_floor_ratio);
+        assert_eq!(s.converged, unjammed || balanced, "state {}", s.state_index);
+        if newton {
+            assert!(
+                s.converged,
+                "a Newton state is converged: {}",
+                s.state_index
+            );
+            assert_eq!(s.newton_outcome, msg::NewtonOutcome::Converged as i32);
+        }
+        if s.minimizer_status == msg::MinimizerStatus::NewtonFailed as i32 {
+            assert!(
+                ![0, 1].contains(&s.newton_outcome),
+                "state {}",
+                s.state_index
+            );
+        }
+        if !s.converged {
+            unconverged += 1;
+        }
+    };
+    for msg in m {
+        match msg {
+            Message::State(s) => check(s),
+            Message::Change(c) => {
+                for s in [&c.lower, &c.upper].into_iter().flatten() {
+                    check(s);
+                }
+            }
+            Message::Step(s) if s.minimizer_status == msg::MinimizerStatus::NewtonFailed as i32 => {
+                assert_ne!(s.newton_outcome, msg::NewtonOutcome::Converged as i32);
+                assert_ne!(s.newton_outcome, msg::NewtonOutcome::NotTried as i32);
+                failed += 1;
+            }
+            _ => {}
+        }
+    }
+    let end = m
+        .iter()
+        .find_map(|x| match x {
+            Message::End(e) => Some(e),
+            _ => None,
+        })
+        .expect("run end");
+    assert!(states >= 5);
+    assert_eq!(
+        (end.n_unconverged_states, end.n_newton_failed),
+        (unconverged, failed)
+    );
+    let warnings = end.status == msg::RunStatus::CompletedWithWarnings as i32;
+    assert_eq!(warnings, !end.message.is_empty(), "{}", end.message);
+    if unconverged > 0 {
+        assert!(end.message.contains("not converged"), "{}", end.message);
+    }
+    let header = m
+        .iter()
+        .find_map(|x| match x {
+            Message::Header(h) => Some(h),
+            _ => None,
+        })
+        .expect("header");
+    let f = header.format.as_ref().expect("format");
+    assert_eq!((f.major, f.minor), (1, 3));
 }

@@ -36,6 +36,34 @@ pub fn run(args: InspectArgs) -> Result<(), Failure> {
         _ => None,
     });
     let h = rec.header();
+    let minor = h.and_then(|h| h.format.as_ref()).map_or(0, |f| f.minor);
+    let recorded_states = || {
+        rec.messages.iter().flat_map(|m| match m {
+            Message::State(s) => vec![s],
+            Message::Change(c) => [&c.lower, &c.upper].into_iter().flatten().collect(),
+            _ => Vec::new(),
+        })
+    };
+    // PackingState.converged exists from format 1.3; older files cannot say.
+    let unconverged = (minor >= 3).then(|| recorded_states().filter(|s| !s.converged).count());
+    let newton_failed = rec
+        .messages
+        .iter()
+        .filter(|m| {
+            matches!(m, Message::Step(s)
+                if s.minimizer_status == jamrec::msg::MinimizerStatus::NewtonFailed as i32)
+        })
+        .count();
+    let run_end = rec.messages.iter().find_map(|m| match m {
+        Message::End(e) => Some(e),
+        _ => None,
+    });
+    let end_status = |e: &jamrec::msg::RunEnd| match jamrec::msg::RunStatus::try_from(e.status) {
+        Ok(jamrec::msg::RunStatus::Completed) => "completed",
+        Ok(jamrec::msg::RunStatus::CompletedWithWarnings) => "completed with warnings",
+        Ok(jamrec::msg::RunStatus::Failed) => "failed",
+        _ => "unspecified",
+    };
     let value = serde_json::json!({
         "path": rec.path.display().to_string(),
         "run_id": h.map(|h| h.run_id.clone()),
@@ -49,6 +77,10 @@ pub fn run(args: InspectArgs) -> Result<(), Failure> {
         "messages": rec.messages.len(),
         "topics": counts,
         "last_state": last_state.map(|(k, p)| serde_json::json!({"state_index": k, "pressure": p})),
+        "recorded_states": recorded_states().count(),
+        "unconverged_states": unconverged,
+        "newton_failed_trials": newton_failed,
+        "run_end": run_end.map(|e| serde_json::json!({"status": end_status(e), "message": e.message})),
         "metadata": rec.metadata,
     });
     if args.json {
@@ -79,6 +111,25 @@ pub fn run(args: InspectArgs) -> Result<(), Failure> {
     }
     if let Some((k, p)) = last_state {
         o.push_str(&format!("last accepted state {k} at P = {p:.6e}\n"));
+    }
+    match unconverged {
+        Some(u) => o.push_str(&format!(
+            "recorded states not converged: {u} of {}\n",
+            recorded_states().count()
+        )),
+        None => o.push_str("recorded states not converged: not recorded before format 1.3\n"),
+    }
+    if newton_failed > 0 {
+        o.push_str(&format!(
+            "trials Newton could not finish: {newton_failed} (refinement trials above an event included)\n"
+        ));
+    }
+    if let Some(e) = run_end {
+        o.push_str(&format!("run end: {}", end_status(e)));
+        if !e.message.is_empty() {
+            o.push_str(&format!(": {}", e.message));
+        }
+        o.push('\n');
     }
     if let Some(d) = &rec.damage {
         o.push_str(&format!("damage: {d}\n"));

@@ -187,6 +187,9 @@ pub enum MinimizerStatus {
     /// Finished by Newton's method at fixed network: force balance at the
     /// rounding floor (see `crate::elastic::newton`).
     Newton,
+    /// Newton's method was tried and could not finish the state (the
+    /// protocol records why, format 1.3).
+    NewtonFailed,
 }
 
 /// How often (in iterations) the hand-off test of [`minimize_to_handoff`]

@@ -41,12 +41,43 @@ pub struct Counters {
     pub newton_fallbacks: u64,
     /// Analytic moduli that needed a fallback solver.
     pub solver_fallbacks: u64,
+    /// Recorded trials Newton could not finish (steps with status
+    /// `NewtonFailed`, the refinement's trials above an event included).
+    pub newton_failed: u64,
+    /// Recorded states (`PackingState` messages, change ends included)
+    /// that are not converged.
+    pub unconverged_states: u64,
     /// Time spent in minimizations.
     pub minimize_time: Duration,
     /// Time spent in moduli.
     pub moduli_time: Duration,
     /// Time spent bracketing changes.
     pub bracket_time: Duration,
+}
+
+impl Counters {
+    /// Counts what a recorded message says about convergence: one place,
+    /// used as messages go out and when a resumed run replays them, so both
+    /// count the same.
+    pub fn count_recorded(&mut self, m: &Message) {
+        let unconverged = |s: &crate::msg::PackingState| !s.converged;
+        match m {
+            Message::Step(s)
+                if s.minimizer_status == crate::msg::MinimizerStatus::NewtonFailed as i32 =>
+            {
+                self.newton_failed += 1;
+            }
+            Message::State(s) if unconverged(s) => self.unconverged_states += 1,
+            Message::Change(c) => {
+                self.unconverged_states += [&c.lower, &c.upper]
+                    .into_iter()
+                    .flatten()
+                    .filter(|s| unconverged(s))
+                    .count() as u64;
+            }
+            _ => {}
+        }
+    }
 }
 
 /// One trajectory's working state.
@@ -125,6 +156,7 @@ impl<'a, const D: usize> Context<'a, D> {
         self.counters.minimizations += 1;
         let evals0 = self.counters.force_evaluations;
         let mut tally = (0u32, 0u32);
+        let mut last_newton: Option<NewtonStatus> = None;
         if warm {
             let mut p = packing.clone();
             let r = self.newton(&mut p, &mut tally);
@@ -133,7 +165,7 @@ impl<'a, const D: usize> Context<'a, D> {
                 return Ok(self.finish(
                     p,
                     0,
-                    MinimizerStatus::Newton,
+                    (MinimizerStatus::Newton, Some(r.status)),
                     (tally.0, tally.1, evals0),
                     t0,
                 ));
@@ -149,16 +181,23 @@ impl<'a, const D: usize> Context<'a, D> {
             status,
             MinimizerStatus::Unjammed | MinimizerStatus::IterationCap
         ) {
-            return Ok(self.finish(packing, iterations, status, (tally.0, tally.1, evals0), t0));
+            return Ok(self.finish(
+                packing,
+                iterations,
+                (status, None),
+                (tally.0, tally.1, evals0),
+                t0,
+            ));
         }
         for round in 0..2 {
             let mut p = packing.clone();
             let r = self.newton(&mut p, &mut tally);
+            last_newton = Some(r.status);
             if r.status == NewtonStatus::Converged {
                 return Ok(self.finish(
                     p,
                     iterations,
-                    MinimizerStatus::Newton,
+                    (MinimizerStatus::Newton, last_newton),
                     (tally.0, tally.1, evals0),
                     t0,
                 ));
@@ -174,14 +213,29 @@ impl<'a, const D: usize> Context<'a, D> {
             iterations += fr.iterations;
             status = fr.status;
         }
-        Ok(self.finish(packing, iterations, status, (tally.0, tally.1, evals0), t0))
+        // Newton was tried on FIRE's state and could not finish it: the
+        // state is recorded as such, with Newton's reason, not under FIRE's
+        // status (format 1.3). An unjammed state needs no Newton, and a state
+        // without a backbone has nothing for it to balance.
+        if status != MinimizerStatus::Unjammed
+            && last_newton.is_some_and(|s| s != NewtonStatus::NoBackbone)
+        {
+            status = MinimizerStatus::NewtonFailed;
+        }
+        Ok(self.finish(
+            packing,
+            iterations,
+            (status, last_newton),
+            (tally.0, tally.1, evals0),
+            t0,
+        ))
     }
 
     fn finish(
         &mut self,
         packing: Packing<D>,
         iterations: u64,
-        status: MinimizerStatus,
+        (status, newton): (MinimizerStatus, Option<NewtonStatus>),
         (newton_steps, factorizations, evals0): (u32, u32, u64),
         t0: Instant,
     ) -> RelaxedState<D> {
@@ -195,6 +249,7 @@ impl<'a, const D: usize> Context<'a, D> {
         t.newton_steps = newton_steps;
         t.factorizations = factorizations;
         t.force_evaluations = self.counters.force_evaluations - evals0;
+        t.newton = newton;
         self.counters.minimize_time += t0.elapsed();
         t
     }
@@ -214,7 +269,9 @@ impl<'a, const D: usize> Context<'a, D> {
 
     /// Emits one message.
     pub fn emit(&mut self, msg: impl Into<Message>) -> Result<(), ProtocolError> {
-        self.sink.emit(&msg.into())?;
+        let msg = msg.into();
+        self.counters.count_recorded(&msg);
+        self.sink.emit(&msg)?;
         Ok(())
     }
 

@@ -1,7 +1,7 @@
 //! Conversions from simulation states to the typed messages of `schemas/`.
 
 use super::RelaxedState;
-use crate::elastic::{ModuliResult, SoftSpots, SolverKind};
+use crate::elastic::{ModuliResult, NewtonStatus, SoftSpots, SolverKind};
 use crate::minimize::MinimizerStatus;
 use crate::msg;
 use crate::space::{Packing, Vector};
@@ -15,6 +15,40 @@ pub fn status_code(s: MinimizerStatus) -> i32 {
         MinimizerStatus::PrecisionFloor => msg::MinimizerStatus::PrecisionFloor as i32,
         MinimizerStatus::Newton => msg::MinimizerStatus::Newton as i32,
         MinimizerStatus::Handoff => msg::MinimizerStatus::Handoff as i32,
+        MinimizerStatus::NewtonFailed => msg::MinimizerStatus::NewtonFailed as i32,
+    }
+}
+
+/// Protobuf value of how a Newton solve ended (`None`: not tried).
+pub fn newton_code(s: Option<NewtonStatus>) -> i32 {
+    (match s {
+        None => msg::NewtonOutcome::NotTried,
+        Some(NewtonStatus::Converged) => msg::NewtonOutcome::Converged,
+        Some(NewtonStatus::Stalled) => msg::NewtonOutcome::Stalled,
+        Some(NewtonStatus::NotPositiveDefinite) => msg::NewtonOutcome::NotPositiveDefinite,
+        Some(NewtonStatus::NetworkChanged) => msg::NewtonOutcome::NetworkChanged,
+        Some(NewtonStatus::NoBackbone) => msg::NewtonOutcome::NoBackbone,
+        Some(NewtonStatus::StepCap) => msg::NewtonOutcome::StepCap,
+    }) as i32
+}
+
+/// Force balance, in units of its rounding floor, within which a recorded
+/// state counts as converged (issue 18: "Newton-converged within 4
+/// floors"), whichever minimizer reached it.
+pub const CONVERGED_FLOOR_UNITS: f64 = 4.0;
+
+/// Whether a recorded state is force balanced on the physical scale: the
+/// largest net force on a non-rattler within [`CONVERGED_FLOOR_UNITS`] of its
+/// rounding floor (measured on the state itself, not taken from the
+/// minimizer's status), or unjammed. A state without a backbone has no net
+/// force to balance and counts as converged. An iteration-capped FIRE state
+/// never does.
+#[must_use]
+pub fn is_converged<const D: usize>(t: &RelaxedState<D>) -> bool {
+    match t.report.status {
+        MinimizerStatus::Unjammed => true,
+        MinimizerStatus::IterationCap => false,
+        _ => !(t.balance.max_force_ratio > CONVERGED_FLOOR_UNITS * t.balance.floor_ratio),
     }
 }
 
@@ -57,6 +91,7 @@ pub fn step_message<const D: usize>(t: &RelaxedState<D>, l: StepLabel) -> msg::C
         factorizations: t.factorizations,
         max_force_ratio: t.balance.max_force_ratio,
         force_evaluations: t.force_evaluations,
+        newton_outcome: newton_code(t.newton),
     }
 }
 
@@ -163,6 +198,8 @@ pub fn packing_state<const D: usize>(
         next_event_i: soft.next_event.1,
         next_event_j: soft.next_event.2,
         next_event_pressure: finite_or_zero(soft.next_event.3),
+        newton_outcome: newton_code(t.newton),
+        converged: is_converged(t),
     }
 }
 

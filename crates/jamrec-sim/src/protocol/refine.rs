@@ -352,10 +352,12 @@ pub fn refine_in_phi<const D: usize>(
             };
             ctx.counters.minimizations += 1;
             let r = ctx.newton(&mut q, &mut (0, 0));
+            // A trial Newton could not finish lies above the event (or its
+            // predictor was too far): recorded as such, with the reason.
             let status = if r.status == NewtonStatus::Converged {
                 crate::minimize::MinimizerStatus::Newton
             } else {
-                crate::minimize::MinimizerStatus::Handoff
+                crate::minimize::MinimizerStatus::NewtonFailed
             };
             let report = crate::minimize::FireReport {
                 status,
@@ -368,6 +370,7 @@ pub fn refine_in_phi<const D: usize>(
             // A fresh prediction's factorization counts with the trial.
             trial.factorizations = r.factorizations + u32::from(fresh);
             trial.force_evaluations = r.force_evals;
+            trial.newton = Some(r.status);
             let on_a = r.status == NewtonStatus::Converged && ctx.bracket_network(&trial) == net_a;
             // Newton converged from a's predictor on another network: a
             // state continuous with a, a point change if it is stable

@@ -49,6 +49,7 @@ fn status(code: i32, state: usize) -> Result<MinimizerStatus, ResumeError> {
         Ok(msg::MinimizerStatus::PrecisionFloor) => MinimizerStatus::PrecisionFloor,
         Ok(msg::MinimizerStatus::Newton) => MinimizerStatus::Newton,
         Ok(msg::MinimizerStatus::Handoff) => MinimizerStatus::Handoff,
+        Ok(msg::MinimizerStatus::NewtonFailed) => MinimizerStatus::NewtonFailed,
         Ok(msg::MinimizerStatus::Unspecified) | Err(_) => {
             return Err(ResumeError::UnknownMinimizerStatus { state, code });
         }
@@ -126,6 +127,7 @@ pub fn resume_point<const D: usize>(
         }
     };
     for m in &messages[..end] {
+        counters.count_recorded(m);
         match m {
             Message::Step(s) => {
                 counters.steps = counters.steps.max(s.step + 1);

@@ -182,17 +182,22 @@ fn run_inner<const D: usize>(
         Err(e @ ProtocolError::Record(_)) => return Err(e),
         Err(e) => Some(e),
     };
+    let warnings = warnings(&ctx.counters);
     let status = if failure.is_some() {
         msg::RunStatus::Failed
-    } else if ctx.counters.iteration_caps > 0 || ctx.counters.solver_fallbacks > 0 {
+    } else if !warnings.is_empty() {
         msg::RunStatus::CompletedWithWarnings
     } else {
         msg::RunStatus::Completed
     };
+    // The failure first, then the warnings in words.
     let message = failure
         .as_ref()
         .map(ToString::to_string)
-        .unwrap_or_default();
+        .into_iter()
+        .chain(warnings)
+        .collect::<Vec<_>>()
+        .join("; ");
     let c = ctx.counters.clone();
     let wall = t_start.elapsed();
     ctx.emit(msg::RunEnd {
@@ -212,6 +217,8 @@ fn run_inner<const D: usize>(
         newton_steps: c.newton_steps,
         factorizations: c.factorizations,
         force_evaluations: c.force_evaluations,
+        n_newton_failed: c.newton_failed,
+        n_unconverged_states: c.unconverged_states,
     })?;
     ctx.flush()?;
     if let Some(e) = failure {
@@ -224,6 +231,35 @@ fn run_inner<const D: usize>(
         counters: c,
         wall_secs: wall.as_secs_f64(),
     })
+}
+
+/// The run's warnings, one phrase each (empty: none). Newton trials that
+/// failed inside a refinement are not warnings: they locate the event.
+fn warnings(c: &Counters) -> Vec<String> {
+    let plural = |n: u64, one: &str, many: &str| format!("{n} {}", if n == 1 { one } else { many });
+    let mut w = Vec::new();
+    if c.iteration_caps > 0 {
+        w.push(plural(
+            c.iteration_caps,
+            "FIRE minimization hit its iteration cap",
+            "FIRE minimizations hit their iteration cap",
+        ));
+    }
+    if c.solver_fallbacks > 0 {
+        w.push(plural(
+            c.solver_fallbacks,
+            "moduli solve fell back from sparse Cholesky (the pinned Hessian did not factor)",
+            "moduli solves fell back from sparse Cholesky (the pinned Hessian did not factor)",
+        ));
+    }
+    if c.unconverged_states > 0 {
+        w.push(plural(
+            c.unconverged_states,
+            "recorded state is not converged (PackingState.converged = false)",
+            "recorded states are not converged (PackingState.converged = false)",
+        ));
+    }
+    w
 }
 
 fn relaxed_step<const D: usize>(

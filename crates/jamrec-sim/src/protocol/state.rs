@@ -2,7 +2,7 @@
 //! measurements ([`RelaxedState`]), and the same with the labels it is
 //! recorded under ([`LabeledState`]).
 
-use crate::elastic::{ForceBalance, force_balance};
+use crate::elastic::{ForceBalance, NewtonStatus, force_balance};
 use crate::energy::{ContactNetwork, ForceField, Observables};
 use crate::minimize::FireReport;
 use crate::space::{Packing, Vector};
@@ -27,6 +27,8 @@ pub struct RelaxedState<const D: usize> {
     pub factorizations: u32,
     /// Force evaluations of this minimization (FIRE and Newton).
     pub force_evaluations: u64,
+    /// How its last Newton solve ended (`None`: Newton was not tried).
+    pub newton: Option<NewtonStatus>,
 }
 
 impl<const D: usize> RelaxedState<D> {
@@ -51,6 +53,7 @@ impl<const D: usize> RelaxedState<D> {
             newton_steps: 0,
             factorizations: 0,
             force_evaluations: 0,
+            newton: None,
         }
     }
 
