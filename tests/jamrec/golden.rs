@@ -124,8 +124,16 @@ fn format_1_3_records_newton_outcomes_and_counts_them_at_the_end() {
         // Converged exactly when the backbone's force balance is within 4
         // floors (recomputed here from the recorded ratios) or it is
         // unjammed; Newton's outcome agrees with its status.
-        let balanced = !(s.max_force_ratio > 4.0 * s.force_floor_ratio);
-        assert_eq!(s.converged, unjammed || balanced, "state {}", s.state_index);
+        let balanced = s.max_force_ratio <= 4.0 * s.force_floor_ratio
+            || s.max_force_ratio.is_nan()
+            || s.force_floor_ratio.is_nan();
+        let capped = s.minimizer_status == msg::MinimizerStatus::IterationCap as i32;
+        assert_eq!(
+            s.converged,
+            unjammed || (balanced && !capped),
+            "state {}",
+            s.state_index
+        );
         if newton {
             assert!(
                 s.converged,

@@ -472,7 +472,9 @@ pub fn classify(c: &msg::ContactChange, header: &msg::RunHeader) -> ClassifiedCh
     } else {
         (
             KindRule::Slope,
-            disp < JUMP_DISPLACEMENT_MIN && !(slope < POINT_SLOPE_MIN),
+            // A NaN slope (fewer than two steps): the displacement decides.
+            disp < JUMP_DISPLACEMENT_MIN
+                && slope.partial_cmp(&POINT_SLOPE_MIN) != Some(std::cmp::Ordering::Less),
         )
     };
     let kind = match (continuous, one_event) {
@@ -526,7 +528,7 @@ mod tests {
     /// of box `L`), pressure `p`, `N_c - N_c^0 = excess`.
     fn state(delta: f64, scale: f64, p: f64, excess: i32) -> msg::PackingState {
         let r = 1.0 - delta;
-        let positions = vec![1.0, 1.0, 1.0 + r, 1.0, 3.0, 3.0];
+        let positions = [1.0, 1.0, 1.0 + r, 1.0, 3.0, 3.0];
         msg::PackingState {
             dim: 2,
             box_len: L * scale,

@@ -48,7 +48,13 @@ pub fn is_converged<const D: usize>(t: &RelaxedState<D>) -> bool {
     match t.report.status {
         MinimizerStatus::Unjammed => true,
         MinimizerStatus::IterationCap => false,
-        _ => !(t.balance.max_force_ratio > CONVERGED_FLOOR_UNITS * t.balance.floor_ratio),
+        // NaN ratios (no backbone) are not above the floor.
+        _ => {
+            t.balance
+                .max_force_ratio
+                .partial_cmp(&(CONVERGED_FLOOR_UNITS * t.balance.floor_ratio))
+                != Some(std::cmp::Ordering::Greater)
+        }
     }
 }
 
