@@ -145,7 +145,8 @@ impl<'a, const D: usize> Context<'a, D> {
     /// Newton mode (see [`ProtocolMode::Newton`]): Newton alone on a warm
     /// start; otherwise FIRE to the hand-off, Newton; if Newton fails there,
     /// FIRE on to its floor and Newton once more. A state Newton could not
-    /// finish keeps FIRE's status, so the recording says what it is.
+    /// finish is `NewtonFailed`, with Newton's outcome in `RelaxedState::newton`
+    /// (format 1.3; before, it kept FIRE's status).
     fn relax_newton(
         &mut self,
         packing: Packing<D>,
