@@ -1,9 +1,14 @@
 //! Drawing the figures: each [`Spec`] (built by
 //! [`jamrec::analysis::figure::figures`] from the analyses alone) is rendered
 //! twice with one generic function over [`DrawingBackend`]: a PNG (bitmap
-//! backend, fonts from the system through font-kit, DejaVu Sans) and an
-//! SVG. A panic inside the plotting library is caught and reported as an
-//! error of that figure.
+//! backend) and an SVG. A panic inside the plotting library is caught and
+//! reported as an error of that figure.
+//!
+//! Text goes through plotters' pure-Rust `ab_glyph` path with DejaVu Sans
+//! bundled in the binary (`fonts/DejaVuSans.ttf`, its licence beside it), so
+//! the same text renders on every machine and the build needs no system
+//! library (font-kit, fontconfig and freetype were the alternative). SVG
+//! text names the family `sans-serif`, as before; viewers pick their own.
 
 use std::path::{Path, PathBuf};
 
@@ -76,6 +81,19 @@ const FONT_AXIS: f64 = 24.0;
 const FONT_TICK: f64 = 21.0;
 const FONT_LEGEND: f64 = 20.0;
 
+/// DejaVu Sans, bundled (see the module docs).
+const DEJAVU_SANS: &[u8] = include_bytes!("fonts/DejaVuSans.ttf");
+
+/// Registers the bundled font as `sans-serif`, once per process.
+fn register_fonts() -> anyhow::Result<()> {
+    static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, DEJAVU_SANS).is_ok()
+    });
+    anyhow::ensure!(ok, "the bundled font DejaVu Sans could not be loaded");
+    Ok(())
+}
+
 fn font(px: f64) -> TextStyle<'static> {
     TextStyle::from(("sans-serif", px).into_font())
 }
@@ -87,6 +105,7 @@ fn draw_err<E: std::fmt::Display>(e: E) -> anyhow::Error {
 
 /// Writes the PNG and the SVG of one figure.
 fn write_spec(spec: &Spec, out_dir: &Path) -> anyhow::Result<Figure> {
+    register_fonts()?;
     let png = out_dir.join(format!("{}.png", spec.name));
     let svg = out_dir.join(format!("{}.svg", spec.name));
     let size = spec.pixels();
