@@ -7,6 +7,7 @@
 //! damaged (its report is printed; see `inspect_cmd`). Errors are one line
 //! on stderr.
 
+mod export_cmd;
 mod inspect_cmd;
 mod moduli_cmd;
 mod paths;
@@ -43,6 +44,8 @@ enum Command {
     View(view_cmd::ViewArgs),
     /// Summarize a recording: topics, counts, completeness, damage.
     Inspect(inspect_cmd::InspectArgs),
+    /// Write a recording's ladder states as extended XYZ (ASE, OVITO, VMD).
+    Export(export_cmd::ExportArgs),
     /// Run every trajectory of a study file, in parallel, resumable, shardable (Slurm arrays).
     Study(study_cmd::StudyArgs),
 }
@@ -74,6 +77,7 @@ fn main() -> ExitCode {
         Command::Moduli(args) => moduli_cmd::run(args),
         Command::View(args) => view_cmd::run(args),
         Command::Inspect(args) => inspect_cmd::run(args),
+        Command::Export(args) => export_cmd::run(args),
         Command::Study(args) => study_cmd::run(args),
     };
     match result {
