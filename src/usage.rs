@@ -121,3 +121,14 @@ mod tests {
         );
     }
 }
+
+/// Writes the shell completion script of the command-line tool `C`, named
+/// `name`, to stdout (`jamrec completions bash`, `jamreplay completions zsh`).
+pub fn completions<C: clap::CommandFactory>(
+    shell: clap_complete::Shell,
+    name: &str,
+) -> Result<(), Failure> {
+    let mut script = Vec::new();
+    clap_complete::generate(shell, &mut C::command(), name, &mut script);
+    print_out(&String::from_utf8_lossy(&script))
+}

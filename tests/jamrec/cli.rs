@@ -358,6 +358,9 @@ fn help_lists_the_subcommands_and_flags() {
         "moduli",
         "view",
         "inspect",
+        "export",
+        "study",
+        "completions",
         "--help",
         "--version",
     ] {
@@ -2385,4 +2388,53 @@ fn jsonl_naming_the_own_partial_recording_exits_2() {
         }
     }
     assert!(problems.is_empty(), "{}", problems.join("\n"));
+}
+
+#[test]
+fn completions_cover_both_tools_and_refuse_an_unknown_shell() {
+    let dir = temp();
+    for (shell, marker) in [
+        ("bash", "_jamrec()"),
+        ("zsh", "#compdef jamrec"),
+        ("fish", "complete -c jamrec"),
+    ] {
+        let r = jamrec(dir.path(), &["completions", shell]);
+        assert_success(&r);
+        assert!(r.stdout.contains(marker), "{shell}: {}", r.describe());
+        // Every subcommand and a flag of one are completed.
+        for word in [
+            "run",
+            "moduli",
+            "view",
+            "inspect",
+            "export",
+            "study",
+            "per-decade",
+        ] {
+            assert!(r.stdout.contains(word), "{shell} lacks {word}");
+        }
+    }
+    let bad = jamrec(dir.path(), &["completions", "tcsh"]);
+    assert_eq!(bad.code, Some(2), "{}", bad.describe());
+    assert!(
+        bad.stderr.contains("tcsh") && bad.stderr.trim().lines().count() == 1,
+        "{}",
+        bad.describe()
+    );
+    let replay = Command::new(crate::common::JAMREPLAY)
+        .args(["completions", "zsh"])
+        .current_dir(dir.path())
+        .output()
+        .expect("spawn jamreplay");
+    let text = String::from_utf8(replay.stdout).expect("UTF-8");
+    assert!(replay.status.success() && text.contains("#compdef jamreplay"));
+    for word in [
+        "families",
+        "changes",
+        "archive",
+        "report",
+        "--exclude-point",
+    ] {
+        assert!(text.contains(word), "jamreplay zsh completion lacks {word}");
+    }
 }

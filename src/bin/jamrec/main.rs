@@ -48,6 +48,12 @@ enum Command {
     Export(export_cmd::ExportArgs),
     /// Run every trajectory of a study file, in parallel, resumable, shardable (Slurm arrays).
     Study(study_cmd::StudyArgs),
+    /// Print a shell completion script: `jamrec completions bash > ~/.local/share/bash-completion/completions/jamrec`
+    Completions {
+        /// The shell
+        #[arg(value_enum)]
+        shell: clap_complete::Shell,
+    },
 }
 
 pub use jamrec::usage::{Failure, print_out};
@@ -79,6 +85,7 @@ fn main() -> ExitCode {
         Command::Inspect(args) => inspect_cmd::run(args),
         Command::Export(args) => export_cmd::run(args),
         Command::Study(args) => study_cmd::run(args),
+        Command::Completions { shell } => jamrec::usage::completions::<Cli>(shell, "jamrec"),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -72,6 +72,12 @@ enum Command {
     Archive(archive_cmd::ArchiveArgs),
     /// Write every figure the runs support (PNG + SVG), the tables and report.md
     Report(Output),
+    /// Print a shell completion script: `jamreplay completions zsh > ~/.zfunc/_jamreplay`
+    Completions {
+        /// The shell
+        #[arg(value_enum)]
+        shell: clap_complete::Shell,
+    },
 }
 
 /// Commands that write a directory.
@@ -108,6 +114,10 @@ fn run(cli: &Cli) -> Result<ExitCode, Failure> {
     let (table, which) = match &cli.command {
         Command::Archive(a) => return write_dir(&cli.command, &a.output),
         Command::Report(o) => return write_dir(&cli.command, o),
+        Command::Completions { shell } => {
+            return jamrec::usage::completions::<Cli>(*shell, "jamreplay")
+                .map(|()| ExitCode::SUCCESS);
+        }
         Command::Families(c) => (c, report::TableKind::Families),
         Command::Changes(c) => (c, report::TableKind::Changes),
         Command::Decompose(c) => (c, report::TableKind::Decompose),
