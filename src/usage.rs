@@ -110,6 +110,17 @@ pub fn one_line(text: &str) -> String {
     line.strip_prefix("error: ").unwrap_or(&line).to_string()
 }
 
+/// Writes the shell completion script of the command-line tool `C`, named
+/// `name`, to stdout (`jamrec completions bash`, `jamreplay completions zsh`).
+pub fn completions<C: clap::CommandFactory>(
+    shell: clap_complete::Shell,
+    name: &str,
+) -> Result<(), Failure> {
+    let mut script = Vec::new();
+    clap_complete::generate(shell, &mut C::command(), name, &mut script);
+    print_out(&String::from_utf8_lossy(&script))
+}
+
 #[cfg(test)]
 mod tests {
     #[test]
@@ -120,15 +131,4 @@ mod tests {
             "the following required arguments were not provided: --resume-from <RUN.mcap>"
         );
     }
-}
-
-/// Writes the shell completion script of the command-line tool `C`, named
-/// `name`, to stdout (`jamrec completions bash`, `jamreplay completions zsh`).
-pub fn completions<C: clap::CommandFactory>(
-    shell: clap_complete::Shell,
-    name: &str,
-) -> Result<(), Failure> {
-    let mut script = Vec::new();
-    clap_complete::generate(shell, &mut C::command(), name, &mut script);
-    print_out(&String::from_utf8_lossy(&script))
 }
