@@ -2438,3 +2438,39 @@ fn completions_cover_both_tools_and_refuse_an_unknown_shell() {
         assert!(text.contains(word), "jamreplay zsh completion lacks {word}");
     }
 }
+
+#[test]
+fn run_json_prints_the_summary_as_json_and_matches_the_recording() {
+    let dir = temp();
+    let r = run_fast(dir.path(), &["--json", "--jsonl", "copy.jsonl"]);
+    assert_success(&r);
+    let v: Value = serde_json::from_str(&r.stdout).expect("stdout is one JSON object");
+    let records = read_records(&dir.path().join("copy.jsonl"));
+    let states = messages(&records, "/packing/state");
+    assert_eq!(v["run_id"], RUN_ID);
+    assert_eq!(v["states"].as_array().map(Vec::len), Some(states.len()));
+    for (row, s) in v["states"].as_array().expect("states").iter().zip(&states) {
+        assert_eq!(num(row, "pressure"), num(s, "pressure"));
+        assert_eq!(num(row, "phi"), num(s, "phi"));
+    }
+    let changes = messages(&records, "/contacts/change").len() as u64;
+    assert_eq!(v["n_changes"].as_u64(), Some(changes));
+    let kinds = &v["change_kinds"];
+    let total: u64 = ["point", "jump", "degenerate", "unresolved"]
+        .iter()
+        .map(|k| kinds[k].as_u64().expect("a count"))
+        .sum();
+    assert_eq!(total, changes, "{v}");
+    assert!(
+        v["status"]
+            .as_str()
+            .is_some_and(|s| s.starts_with("completed")),
+        "{v}"
+    );
+    // No table and no progress bar.
+    assert!(
+        !r.stdout.contains("P_target") && r.stderr.is_empty(),
+        "{}",
+        r.describe()
+    );
+}

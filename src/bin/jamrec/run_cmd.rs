@@ -49,6 +49,7 @@ struct RunPlan {
     jsonl: Option<PathBuf>,
     force: bool,
     quiet: bool,
+    json: bool,
     rerun: RerunTargets,
     /// Messages of the recording resumed from, and the state to continue after.
     resume: Option<(Vec<Message>, Option<usize>)>,
@@ -201,6 +202,7 @@ fn plan(args: RunArgs) -> Result<RunPlan, Failure> {
         jsonl,
         force: force || force_partial,
         quiet: s.quiet,
+        json: s.json,
         rerun,
         resume,
     })
@@ -281,7 +283,7 @@ pub fn run(args: RunArgs) -> Result<(), Failure> {
         }
     }
     let targets = plan.params.protocol.targets().len();
-    sinks.push(ProgressSink::new(targets, plan.quiet));
+    sinks.push(ProgressSink::new(targets, plan.quiet || plan.json));
     // The end-of-run summary runs the replay analyses on the live messages.
     let live = std::rc::Rc::new(std::cell::RefCell::new(Vec::new()));
     sinks.push(KeepMessages(live.clone()));
@@ -301,6 +303,11 @@ pub fn run(args: RunArgs) -> Result<(), Failure> {
     match result {
         Ok(summary) => {
             sinks.finish().map_err(Failure::run)?;
+            if plan.json {
+                let value = summary_json(&summary, &live.borrow(), &plan.out_file);
+                let text = serde_json::to_string_pretty(&value).map_err(Failure::run)?;
+                return crate::print_out(&format!("{text}\n"));
+            }
             if plan.quiet {
                 return Ok(());
             }
@@ -333,4 +340,74 @@ pub fn run(args: RunArgs) -> Result<(), Failure> {
         // The recording stays as <file>.partial: it holds everything up to the failure.
         Err(e) => Err(Failure::run(e)),
     }
+}
+
+/// `jamrec run --json`: the table's rows, the counts and the replay's
+/// summary as one JSON object (non-finite numbers as null).
+fn summary_json(
+    summary: &jamrec::protocol::RunSummary,
+    messages: &[Message],
+    recording: &std::path::Path,
+) -> serde_json::Value {
+    use jamrec::analysis::ChangeKind;
+    use serde_json::json;
+    let num = |x: f64| if x.is_finite() { json!(x) } else { json!(null) };
+    let states: Vec<serde_json::Value> = summary
+        .rows
+        .iter()
+        .map(|r| {
+            json!({
+                "state_index": r.index,
+                "pressure_target": num(r.target),
+                "pressure": num(r.pressure),
+                "phi": num(r.phi),
+                "excess_contacts": r.excess_contacts,
+                "n_rattlers": r.n_rattlers,
+                "g": num(r.g),
+                "g_numeric": r.g_numeric.map(num),
+                "bulk": num(r.bulk),
+                "changes_below": r.changes_below,
+                "window_missed": r.window_missed,
+            })
+        })
+        .collect();
+    let end = messages.iter().rev().find_map(|m| match m {
+        Message::End(e) => Some(e),
+        _ => None,
+    });
+    let analysis = jamrec::analysis::analyze(messages, true).ok();
+    let kinds = analysis.as_ref().map(|a| {
+        let n = |k: ChangeKind| a.changes.iter().filter(|c| c.kind == k).count();
+        json!({
+            "point": n(ChangeKind::Point),
+            "jump": n(ChangeKind::Jump),
+            "degenerate": n(ChangeKind::Degenerate),
+            "unresolved": n(ChangeKind::Unresolved),
+        })
+    });
+    let c = &summary.counters;
+    json!({
+        "run_id": summary.run_id,
+        "recording": recording.display().to_string(),
+        "states": states,
+        "n_changes": summary.n_changes,
+        "change_kinds": kinds,
+        "families": analysis.as_ref().map(|a| a.families.len()),
+        "p_minus": analysis.as_ref().and_then(|a| a.p_minus).map(num),
+        "steps": c.steps,
+        "minimizations": c.minimizations,
+        "fire_iterations": c.fire_iterations,
+        "iteration_caps": c.iteration_caps,
+        "newton_failed": c.newton_failed,
+        "unconverged_states": c.unconverged_states,
+        "factorizations": c.factorizations,
+        "wall_secs": num(summary.wall_secs),
+        "status": end.map(|e| match jamrec::msg::RunStatus::try_from(e.status) {
+            Ok(jamrec::msg::RunStatus::Completed) => "completed",
+            Ok(jamrec::msg::RunStatus::CompletedWithWarnings) => "completed with warnings",
+            Ok(jamrec::msg::RunStatus::Failed) => "failed",
+            _ => "unspecified",
+        }),
+        "warnings": end.map(|e| e.message.clone()),
+    })
 }

@@ -125,6 +125,10 @@ pub(crate) struct RunSettings {
     #[arg(long, short)]
     #[serde(default)]
     pub quiet: bool,
+    /// The summary as JSON on stdout instead of the table (no progress bar)
+    #[arg(long)]
+    #[serde(default)]
+    pub json: bool,
 }
 
 /// `over`'s rule for one field: the command line's value if given, else
@@ -148,7 +152,7 @@ impl RunSettings {
             options: dim, n, alpha, seed, p_min, p_max, per_decade, zeta, numeric_dgamma,
                 jsonl, out, config, seed_pressure, bracket_width, protocol, newton_handoff,
                 dphi_initial, max_fire_iterations, size_ratio;
-            switches: numeric_g, force, no_timings, no_brackets, secant, quiet)
+            switches: numeric_g, force, no_timings, no_brackets, secant, quiet, json)
     }
 
     /// The settings of the trajectory, for the library's mapping.
@@ -258,6 +262,7 @@ mod tests {
         max-fire-iterations = 1000
         size-ratio = 1.2
         quiet = true
+        json = true
     "#;
 
     #[test]
@@ -272,6 +277,7 @@ mod tests {
         assert_eq!(s.per_decade, Some(4));
         assert_eq!(s.zeta, Some(1e-6));
         assert!(s.numeric_g && s.force && s.no_timings && s.no_brackets && s.secant && s.quiet);
+        assert!(s.json);
         assert_eq!(s.numeric_dgamma, Some(1e-5));
         assert_eq!(s.jsonl, Some(PathBuf::from("copy.jsonl")));
         assert_eq!(s.out, Some(PathBuf::from("elsewhere")));
@@ -295,7 +301,7 @@ mod tests {
             .collect();
         assert_eq!(flags, keys);
         // And the physics flags are every flag but the outputs'.
-        let outputs = ["jsonl", "out", "force", "no-timings", "quiet"];
+        let outputs = ["jsonl", "out", "force", "no-timings", "quiet", "json"];
         let physics: Vec<String> = s
             .physics_flags()
             .iter()
