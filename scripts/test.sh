@@ -9,7 +9,9 @@
 #    headless Chromium, installed with apt-get if missing);
 # 4. a study as a Slurm job array on a single-node cluster started here
 #    (scripts/slurm-test.sh: slurm-wlm and munge from apt-get if missing);
-# 5. the default run, end to end.
+# 5. the default run, end to end;
+# 6. the README's install command into a temporary root, from the same
+#    target directory (nothing is built again).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # The default target directory is cargo's own (./target), the one the README's
@@ -25,4 +27,8 @@ out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 "$CARGO_TARGET_DIR/release/jamrec" run --out "$out" --quiet
 "$CARGO_TARGET_DIR/release/jamrec" inspect "$out/d2-n32-a2000-s1.mcap" | grep -q ", complete"
+cargo install --locked --path . --root "$out/install" --quiet
+"$out/install/bin/jamrec" --version | grep -q "^jamrec "
+"$out/install/bin/jamreplay" --help | grep -q "Usage: jamreplay"
+"$out/install/bin/jamrec" inspect "$out/d2-n32-a2000-s1.mcap" | grep -q ", complete"
 echo "scripts/test.sh: all tests passed"
