@@ -83,6 +83,7 @@
 //! format 1.0 carry no protocol and are reference recordings.
 
 use super::Trajectory;
+use crate::geometry::min_image;
 use crate::msg;
 
 /// Slope threshold of the continuity test of reference-protocol brackets.
@@ -335,17 +336,6 @@ fn separation(s: &msg::PackingState, i: usize, j: usize) -> Option<[f64; 3]> {
         v[a] = xi[a] - xj[a];
     }
     Some(min_image(v, d, s.box_len, s.strain))
-}
-
-fn min_image(mut v: [f64; 3], d: usize, l: f64, strain: f64) -> [f64; 3] {
-    let n = (v[1] / l).round();
-    v[1] -= n * l;
-    v[0] -= n * strain * l;
-    v[0] -= l * (v[0] / l).round();
-    if d == 3 {
-        v[2] -= l * (v[2] / l).round();
-    }
-    v
 }
 
 fn norm(v: &[f64; 3]) -> f64 {

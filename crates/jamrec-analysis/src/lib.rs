@@ -19,6 +19,7 @@ mod families;
 mod family_fit;
 pub mod figure;
 pub mod fit;
+mod geometry;
 mod group;
 mod trajectory;
 

@@ -45,6 +45,7 @@ pub fn run(args: InspectArgs) -> Result<(), Failure> {
         })
     };
     // PackingState.converged exists from format 1.3; older files cannot say.
+    let n_recorded = recorded_states().count();
     let unconverged = (minor >= 3).then(|| recorded_states().filter(|s| !s.converged).count());
     let newton_failed = rec
         .messages
@@ -58,12 +59,7 @@ pub fn run(args: InspectArgs) -> Result<(), Failure> {
         Message::End(e) => Some(e),
         _ => None,
     });
-    let end_status = |e: &jamrec::msg::RunEnd| match jamrec::msg::RunStatus::try_from(e.status) {
-        Ok(jamrec::msg::RunStatus::Completed) => "completed",
-        Ok(jamrec::msg::RunStatus::CompletedWithWarnings) => "completed with warnings",
-        Ok(jamrec::msg::RunStatus::Failed) => "failed",
-        _ => "unspecified",
-    };
+    let end_status = |e: &jamrec::msg::RunEnd| status_name(e.status);
     let value = serde_json::json!({
         "path": rec.path.display().to_string(),
         "run_id": h.map(|h| h.run_id.clone()),
@@ -77,7 +73,7 @@ pub fn run(args: InspectArgs) -> Result<(), Failure> {
         "messages": rec.messages.len(),
         "topics": counts,
         "last_state": last_state.map(|(k, p)| serde_json::json!({"state_index": k, "pressure": p})),
-        "recorded_states": recorded_states().count(),
+        "recorded_states": n_recorded,
         "unconverged_states": unconverged,
         "newton_failed_trials": newton_failed,
         "run_end": run_end.map(|e| serde_json::json!({"status": end_status(e), "message": e.message})),
@@ -114,8 +110,7 @@ pub fn run(args: InspectArgs) -> Result<(), Failure> {
     }
     match unconverged {
         Some(u) => o.push_str(&format!(
-            "recorded states not converged: {u} of {}\n",
-            recorded_states().count()
+            "recorded states not converged: {u} of {n_recorded}\n"
         )),
         None => o.push_str("recorded states not converged: not recorded before format 1.3\n"),
     }
@@ -136,6 +131,16 @@ pub fn run(args: InspectArgs) -> Result<(), Failure> {
     }
     crate::print_out(&o)?;
     damaged(&rec)
+}
+
+/// A run end's status in words.
+pub fn status_name(code: i32) -> &'static str {
+    match jamrec::msg::RunStatus::try_from(code) {
+        Ok(jamrec::msg::RunStatus::Completed) => "completed",
+        Ok(jamrec::msg::RunStatus::CompletedWithWarnings) => "completed with warnings",
+        Ok(jamrec::msg::RunStatus::Failed) => "failed",
+        _ => "unspecified",
+    }
 }
 
 /// Exit 3 with one line for a damaged recording.

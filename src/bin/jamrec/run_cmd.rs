@@ -402,12 +402,7 @@ fn summary_json(
         "unconverged_states": c.unconverged_states,
         "factorizations": c.factorizations,
         "wall_secs": num(summary.wall_secs),
-        "status": end.map(|e| match jamrec::msg::RunStatus::try_from(e.status) {
-            Ok(jamrec::msg::RunStatus::Completed) => "completed",
-            Ok(jamrec::msg::RunStatus::CompletedWithWarnings) => "completed with warnings",
-            Ok(jamrec::msg::RunStatus::Failed) => "failed",
-            _ => "unspecified",
-        }),
+        "status": end.map(|e| crate::inspect_cmd::status_name(e.status)),
         "warnings": end.map(|e| e.message.clone()),
     })
 }

@@ -174,13 +174,9 @@ struct Snapshot {
 
 impl Snapshot {
     /// Minimum image of a separation (PHYSICS.md 1, as `SimBox::min_image`).
-    fn min_image(&self, (mut dx, mut dy): Pt) -> Pt {
-        let l = self.box_len;
-        let n = (dy / l).round();
-        dy -= n * l;
-        dx -= n * self.strain * l;
-        dx -= l * (dx / l).round();
-        (dx, dy)
+    fn min_image(&self, (dx, dy): Pt) -> Pt {
+        let [x, y, _] = crate::geometry::min_image([dx, dy, 0.0], 2, self.box_len, self.strain);
+        (x, y)
     }
 
     /// Into the primary cell, shifting x when crossing y (as `SimBox::wrap`).
