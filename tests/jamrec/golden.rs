@@ -121,9 +121,22 @@ fn format_1_3_records_newton_outcomes_and_counts_them_at_the_end() {
         states += 1;
         let newton = s.minimizer_status == msg::MinimizerStatus::Newton as i32;
         let unjammed = s.minimizer_status == msg::MinimizerStatus::Unjammed as i32;
+        // The recorded force ratio, recomputed here from the recorded
+        // positions: the net forces of the run's potential on the
+        // non-rattlers, over the recorded mean contact force.
+        if s.mean_contact_force > 0.0 {
+            let ratio = backbone_force_ratio(s, 2.0);
+            assert!(
+                (ratio - s.max_force_ratio).abs()
+                    <= 1e-6 * s.max_force_ratio + 1e-3 * s.force_floor_ratio,
+                "state {}: recomputed {ratio} vs recorded {}",
+                s.state_index,
+                s.max_force_ratio
+            );
+        }
         // Converged exactly when the backbone's force balance is within 4
-        // floors (recomputed here from the recorded ratios) or it is
-        // unjammed; Newton's outcome agrees with its status.
+        // floors (from those ratios) or it is unjammed; Newton's outcome
+        // agrees with its status.
         let balanced = s.max_force_ratio <= 4.0 * s.force_floor_ratio
             || s.max_force_ratio.is_nan()
             || s.force_floor_ratio.is_nan();
@@ -195,4 +208,36 @@ fn format_1_3_records_newton_outcomes_and_counts_them_at_the_end() {
         .expect("header");
     let f = header.format.as_ref().expect("format");
     assert_eq!((f.major, f.minor), (1, 3));
+}
+
+/// `max_i |F_i| / <|f_ij|>` over the non-rattlers of a recorded 2D state,
+/// the forces computed from its positions with the potential of exponent
+/// `alpha`, the mean contact force taken from the recording.
+fn backbone_force_ratio(s: &msg::PackingState, alpha: f64) -> f64 {
+    use jamrec::energy::{ForceField, PowerLaw};
+    use jamrec::space::{NeighborParams, Packing, SimBox, Vector};
+    let packing = Packing::<2> {
+        positions: s
+            .positions
+            .chunks_exact(2)
+            .map(|x| Vector::<2>::new(x[0], x[1]))
+            .collect(),
+        diameters: s.diameters.clone(),
+        sim_box: SimBox {
+            box_len: s.box_len,
+            strain: s.strain,
+        },
+    };
+    let mut field = ForceField::<2>::new(
+        PowerLaw::new(alpha).expect("alpha"),
+        packing.max_diameter(),
+        NeighborParams::default(),
+    );
+    let mut f = vec![Vector::<2>::zeros(); packing.len()];
+    field.energy_forces(&packing, &mut f);
+    (0..packing.len())
+        .filter(|i| s.rattlers.binary_search(&(*i as u32)).is_err())
+        .map(|i| f[i].norm())
+        .fold(0.0, f64::max)
+        / s.mean_contact_force
 }
