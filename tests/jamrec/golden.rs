@@ -123,17 +123,35 @@ fn format_1_3_records_newton_outcomes_and_counts_them_at_the_end() {
         let unjammed = s.minimizer_status == msg::MinimizerStatus::Unjammed as i32;
         // The recorded force ratio, recomputed here from the recorded
         // positions: the net forces of the run's potential on the
-        // non-rattlers, over the recorded mean contact force.
+        // non-rattlers from the backbone's contacts, over the recorded mean
+        // contact force. A balanced state's net forces are rounding noise,
+        // which depends on the order of summation (here pairs in index
+        // order, there the neighbour list's): they agree within one floor.
         if s.mean_contact_force > 0.0 {
             let ratio = backbone_force_ratio(s, 2.0);
             assert!(
-                (ratio - s.max_force_ratio).abs()
-                    <= 1e-6 * s.max_force_ratio + 1e-3 * s.force_floor_ratio,
+                (ratio - s.max_force_ratio).abs() <= 1e-6 * s.max_force_ratio + s.force_floor_ratio,
                 "state {}: recomputed {ratio} vs recorded {}",
                 s.state_index,
                 s.max_force_ratio
             );
         }
+        // Rattlers carry no force: every overlap of a recorded rattler with
+        // any particle, found here by brute force over all pairs, is at
+        // most 4 eps_mach L (the rounding of a coordinate), and the
+        // recorded largest overlap says the same.
+        let overlap = rattler_overlap(s);
+        assert!(
+            overlap <= 4.0,
+            "state {}: a rattler overlaps by {overlap} eps L",
+            s.state_index
+        );
+        assert!(
+            (overlap - s.rattler_overlap).abs() <= 0.5,
+            "state {}: recomputed {overlap} vs recorded {}",
+            s.state_index,
+            s.rattler_overlap
+        );
         // Converged exactly when the backbone's force balance is within 4
         // floors (from those ratios) or it is unjammed; Newton's outcome
         // agrees with its status.
@@ -210,34 +228,67 @@ fn format_1_3_records_newton_outcomes_and_counts_them_at_the_end() {
     assert_eq!((f.major, f.minor), (1, 3));
 }
 
+/// The largest overlap `sigma_ij - r` of a recorded rattler with any other
+/// particle of a 2D state, in units of `eps_mach L`, by brute force over all
+/// pairs with the minimum image (0 without rattler contacts).
+fn rattler_overlap(s: &msg::PackingState) -> f64 {
+    let (l, n) = (s.box_len, s.diameters.len());
+    let mut worst = 0.0f64;
+    for &k in &s.rattlers {
+        let k = k as usize;
+        for j in (0..n).filter(|&j| j != k) {
+            // Lees-Edwards minimum image (the recordings' strain is 0 here,
+            // but keep it general).
+            let mut dy = s.positions[2 * k + 1] - s.positions[2 * j + 1];
+            let ny = (dy / l).round();
+            dy -= ny * l;
+            let mut dx = s.positions[2 * k] - s.positions[2 * j] - ny * s.strain * l;
+            dx -= (dx / l).round() * l;
+            let sigma = 0.5 * (s.diameters[k] + s.diameters[j]);
+            let r = dx.hypot(dy);
+            if r < sigma {
+                worst = worst.max((sigma - r) / (f64::EPSILON * l));
+            }
+        }
+    }
+    worst
+}
+
 /// `max_i |F_i| / <|f_ij|>` over the non-rattlers of a recorded 2D state,
-/// the forces computed from its positions with the potential of exponent
-/// `alpha`, the mean contact force taken from the recording.
+/// the net forces from the backbone's own contacts (pairs of non-rattlers of
+/// the recorded rattler set), found here by brute force over all pairs with
+/// the potential `U = (1/alpha)(1 - r/sigma)^alpha`, over the recorded mean
+/// contact force.
 fn backbone_force_ratio(s: &msg::PackingState, alpha: f64) -> f64 {
-    use jamrec::energy::{ForceField, PowerLaw};
-    use jamrec::space::{NeighborParams, Packing, SimBox, Vector};
-    let packing = Packing::<2> {
-        positions: s
-            .positions
-            .chunks_exact(2)
-            .map(|x| Vector::<2>::new(x[0], x[1]))
-            .collect(),
-        diameters: s.diameters.clone(),
-        sim_box: SimBox {
-            box_len: s.box_len,
-            strain: s.strain,
-        },
-    };
-    let mut field = ForceField::<2>::new(
-        PowerLaw::new(alpha).expect("alpha"),
-        packing.max_diameter(),
-        NeighborParams::default(),
-    );
-    let mut f = vec![Vector::<2>::zeros(); packing.len()];
-    field.energy_forces(&packing, &mut f);
-    (0..packing.len())
-        .filter(|i| s.rattlers.binary_search(&(*i as u32)).is_err())
-        .map(|i| f[i].norm())
+    let (l, n) = (s.box_len, s.diameters.len());
+    let rattler = |k: usize| s.rattlers.binary_search(&(k as u32)).is_ok();
+    let mut f = vec![[0.0f64; 2]; n];
+    for i in 0..n {
+        for j in i + 1..n {
+            if rattler(i) || rattler(j) {
+                continue;
+            }
+            let mut dy = s.positions[2 * i + 1] - s.positions[2 * j + 1];
+            let ny = (dy / l).round();
+            dy -= ny * l;
+            let mut dx = s.positions[2 * i] - s.positions[2 * j] - ny * s.strain * l;
+            dx -= (dx / l).round() * l;
+            let sigma = 0.5 * (s.diameters[i] + s.diameters[j]);
+            let r = dx.hypot(dy);
+            if r < sigma {
+                // |U'| = (1 - r/sigma)^(alpha-1) / sigma, along r_ij on i.
+                let mag = (1.0 - r / sigma).powf(alpha - 1.0) / sigma;
+                let (fx, fy) = (mag * dx / r, mag * dy / r);
+                f[i][0] += fx;
+                f[i][1] += fy;
+                f[j][0] -= fx;
+                f[j][1] -= fy;
+            }
+        }
+    }
+    (0..n)
+        .filter(|&i| !rattler(i))
+        .map(|i| f[i][0].hypot(f[i][1]))
         .fold(0.0, f64::max)
         / s.mean_contact_force
 }

@@ -32,13 +32,22 @@ impl ForceBalance {
     }
 }
 
-/// Force balance of a measured packing with its net forces `forces`.
+/// Force balance of a measured packing: the net force on each non-rattler
+/// from its backbone contacts alone. Forces from rattlers are left out, as
+/// they are from P: a rattler carries no force, and one that presses on its
+/// neighbours (two collinear compressed contacts) would otherwise balance
+/// them and hide the imbalance its removal from the backbone leaves (issue
+/// 18). With every rattler's overlaps at the rounding level this is the net
+/// force of all contacts.
 #[must_use]
-pub fn force_balance<const D: usize>(
-    packing: &Packing<D>,
-    obs: &Observables<D>,
-    forces: &[Vector<D>],
-) -> ForceBalance {
+pub fn force_balance<const D: usize>(packing: &Packing<D>, obs: &Observables<D>) -> ForceBalance {
+    let mut forces = vec![Vector::<D>::zeros(); obs.rattler.len()];
+    for &k in &obs.backbone {
+        let c = &obs.contacts[k];
+        let f = c.rij * (-c.terms.du / c.r);
+        forces[c.i] += f;
+        forces[c.j] -= f;
+    }
     let (mut sum, mut k_max, mut f_max) = (0.0, 0.0f64, 0.0f64);
     for &k in &obs.backbone {
         let t = obs.contacts[k].terms;

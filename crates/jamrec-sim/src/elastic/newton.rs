@@ -19,13 +19,15 @@
 //! when no step decreases the merit any more (then converged if within
 //! `accept_floor_units` of the floor, stalled otherwise).
 //!
-//! Rattlers are not in the Hessian. Before every step each rattler that
-//! still touches a neighbour is relaxed alone, by Newton steps on its own
-//! `d x d` stiffness with the neighbours fixed (at most
-//! [`RATTLER_ITERATIONS`]; a single contact is opened exactly), so that no
-//! rattler pushes on the backbone; the network compared between steps is the
-//! backbone's (with the rattler set), and a rattler that still carries a
-//! force above the floor at the end makes the result [`NewtonStatus::Stalled`].
+//! Rattlers are not in the Hessian. At the start and before every step is
+//! judged, every rattler is placed at the centre of its cage with the
+//! backbone frozen ([`crate::minimize::place_rattlers`]): it then carries no
+//! force, and where it sits depends on the cage alone, not on the history
+//! of the minimization. The network compared between steps is the
+//! backbone's (with the rattler set); a rattler that still presses on a
+//! neighbour at the end (no force-free place in its cage) makes the result
+//! [`NewtonStatus::RattlerPressing`]. Force balance is judged on the
+//! backbone's own contacts ([`force_balance`]).
 
 use super::Backbone;
 use super::balance::{ForceBalance, force_balance};
@@ -77,6 +79,10 @@ pub enum NewtonStatus {
     NoBackbone,
     /// `max_steps` reached above the floor criterion.
     StepCap,
+    /// Balanced, but a particle the rattler rule removes still presses on a
+    /// neighbour after it was placed in its cage (an overlap above the
+    /// rounding level): a saddle, not a balanced state (issue 18).
+    RattlerPressing,
 }
 
 /// Result of one Newton solve.
@@ -103,112 +109,43 @@ fn merit<const D: usize>(forces: &[Vector<D>], rattler: &[bool]) -> f64 {
         .sum()
 }
 
-/// Iterations of the relaxation of one rattler.
-pub const RATTLER_ITERATIONS: u32 = 50;
-
 /// The backbone network and the rattler set: what Newton keeps fixed.
 fn network<const D: usize>(obs: &Observables<D>) -> (Vec<(u32, u32)>, Vec<u32>) {
     (obs.network(), obs.rattler_indices())
 }
 
-/// Relaxes every rattler in contact alone, neighbours fixed (see the module
-/// docs). Returns whether anything moved.
-fn relax_rattlers<const D: usize>(
-    packing: &mut Packing<D>,
-    field: &mut ForceField<D>,
-    obs: &Observables<D>,
-) -> bool {
-    let mut touching: Vec<usize> = obs
-        .contacts
+/// Places every rattler at the centre of its cage, the backbone frozen
+/// ([`crate::minimize::place_rattlers`]). Returns whether anything moved.
+fn place<const D: usize>(packing: &mut Packing<D>, obs: &Observables<D>) -> bool {
+    let before: Vec<Vector<D>> = obs
+        .rattler
         .iter()
-        .flat_map(|c| [c.i, c.j])
-        .filter(|&k| obs.rattler[k])
+        .zip(&packing.positions)
+        .filter(|(r, _)| **r)
+        .map(|(_, x)| *x)
         .collect();
-    touching.sort_unstable();
-    touching.dedup();
-    if touching.is_empty() {
+    if before.is_empty() {
         return false;
     }
-    field.refresh(packing);
-    let potential = *field.potential();
-    let neighbours = |k: usize, pairs: &[[u32; 2]]| -> Vec<usize> {
-        pairs
-            .iter()
-            .filter_map(|&[i, j]| {
-                let (i, j) = (i as usize, j as usize);
-                if i == k {
-                    Some(j)
-                } else if j == k {
-                    Some(i)
-                } else {
-                    None
-                }
-            })
-            .collect()
-    };
-    let mut moved = false;
-    for k in touching {
-        let near = neighbours(k, field.pairs());
-        for _ in 0..RATTLER_ITERATIONS {
-            let mut f = Vector::<D>::zeros();
-            let mut h = nalgebra::SMatrix::<f64, D, D>::zeros();
-            let mut contacts = 0;
-            let mut last = (Vector::<D>::zeros(), 0.0, 0.0);
-            for &j in &near {
-                let rij = packing
-                    .sim_box
-                    .min_image(packing.positions[k] - packing.positions[j]);
-                let r = rij.norm();
-                let sigma = 0.5 * (packing.diameters[k] + packing.diameters[j]);
-                let t = potential.pair(r, sigma);
-                if t.du == 0.0 {
-                    continue;
-                }
-                contacts += 1;
-                let n = rij / r;
-                f -= n * t.du;
-                h += n * n.transpose() * t.d2u
-                    + (nalgebra::SMatrix::<f64, D, D>::identity() - n * n.transpose()) * (t.du / r);
-                last = (n, r, sigma);
-            }
-            if contacts == 0 || f.norm() == 0.0 {
-                break;
-            }
-            let step = if contacts == 1 {
-                // One contact: open it exactly (plus one ulp of sigma).
-                last.0 * ((last.2 - last.1) + f64::EPSILON * last.2)
-            } else {
-                match h.cholesky() {
-                    Some(c) => c.solve(&f),
-                    None => f * (1.0 / h.norm().max(f64::MIN_POSITIVE)),
-                }
-            };
-            if step.norm() == 0.0 || !step.iter().all(|x| x.is_finite()) {
-                break;
-            }
-            packing.positions[k] += step;
-            moved = true;
-        }
-    }
-    moved
+    crate::minimize::place_rattlers(packing, &obs.rattler);
+    obs.rattler
+        .iter()
+        .zip(&packing.positions)
+        .filter(|(r, _)| **r)
+        .zip(&before)
+        .any(|((_, x), b)| x != b)
 }
 
-/// Converged, unless a rattler still carries a force above the floor.
-fn rattlers_status<const D: usize>(
-    forces: &[Vector<D>],
-    obs: &Observables<D>,
-    bal: &ForceBalance,
-    params: &NewtonParams,
-) -> NewtonStatus {
-    let worst = forces
-        .iter()
-        .zip(&obs.rattler)
-        .filter(|(_, r)| **r)
-        .fold(0.0f64, |m, (f, _)| m.max(f.norm()));
-    if worst <= params.accept_floor_units * bal.floor_ratio * bal.mean_contact_force {
-        NewtonStatus::Converged
+/// Converged, unless a rattler still presses on a neighbour: an overlap
+/// above the rounding level after it was placed in its cage
+/// ([`Observables::rattler_pressing`]). The rule removed it, yet it carries
+/// force: no force-free place is left to it with the backbone where it is,
+/// and the state is a saddle, not a balanced state.
+fn rattlers_status<const D: usize>(obs: &Observables<D>) -> NewtonStatus {
+    if obs.rattler_pressing() {
+        NewtonStatus::RattlerPressing
     } else {
-        NewtonStatus::Stalled
+        NewtonStatus::Converged
     }
 }
 
@@ -235,7 +172,7 @@ pub fn newton_polish<const D: usize>(
         return report;
     }
     let fixed = network(&obs);
-    if relax_rattlers(packing, field, &obs) {
+    if place(packing, &obs) {
         field.energy_forces(packing, &mut forces);
         report.force_evals += 1;
         obs = Observables::measure(packing, field);
@@ -244,13 +181,13 @@ pub fn newton_polish<const D: usize>(
             return report;
         }
     }
-    report.balance = force_balance(packing, &obs, &forces);
+    report.balance = force_balance(packing, &obs);
     let volume = packing.sim_box.volume();
     let mut trial_forces = vec![Vector::<D>::zeros(); n];
     loop {
         let bal = report.balance;
         if bal.max_force_ratio <= params.converged_floor_units * bal.floor_ratio {
-            report.status = rattlers_status(&forces, &obs, &bal, params);
+            report.status = rattlers_status(&obs);
             return report;
         }
         if report.factorizations >= params.max_steps {
@@ -279,10 +216,10 @@ pub fn newton_polish<const D: usize>(
             for (x, d) in trial.positions.iter_mut().zip(&dx) {
                 *x += *d * t;
             }
-            // A backbone particle may close on a rattler: the rattler gives
-            // way (it is relaxed alone) before the step is judged.
+            // A backbone particle may close on a rattler: the rattlers are
+            // placed in their cages again before the step is judged.
             let trial_obs = Observables::measure(&trial, field);
-            relax_rattlers(&mut trial, field, &trial_obs);
+            place(&mut trial, &trial_obs);
             field.energy_forces(&trial, &mut trial_forces);
             report.force_evals += 1;
             if merit(&trial_forces, &obs.rattler) < m0 {
@@ -293,7 +230,7 @@ pub fn newton_polish<const D: usize>(
         }
         let Some(trial) = accepted else {
             report.status = if bal.in_floor_units() <= params.accept_floor_units {
-                rattlers_status(&forces, &obs, &bal, params)
+                rattlers_status(&obs)
             } else {
                 NewtonStatus::Stalled
             };
@@ -308,6 +245,6 @@ pub fn newton_polish<const D: usize>(
         std::mem::swap(&mut forces, &mut trial_forces);
         obs = trial_obs;
         report.steps += 1;
-        report.balance = force_balance(packing, &obs, &forces);
+        report.balance = force_balance(packing, &obs);
     }
 }

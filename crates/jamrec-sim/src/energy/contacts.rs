@@ -56,9 +56,32 @@ pub fn find_contacts<const D: usize>(
     out
 }
 
+/// Overlap at or below which a rattler's contact is at the rounding level,
+/// in units of `eps_mach L` (`L` the box length): 4. A rattler carries no
+/// force, so in a balanced state every overlap it has is at most this (issue
+/// 18). The unit is the rounding of a coordinate, not of `sigma`: a
+/// separation is a difference of coordinates as large as `L`, so an overlap
+/// below about `eps_mach L` cannot be told from contact (at N = 32, `L` is
+/// about 6 and one ulp of a coordinate is `4 eps_mach`).
+pub const ROUNDING_OVERLAP_ULPS: f64 = 4.0;
+
+impl<const D: usize> Contact<D> {
+    /// The overlap `sigma_ij - r` in units of `eps_mach * length`.
+    #[must_use]
+    pub fn overlap_in(&self, length: f64) -> f64 {
+        (self.sigma - self.r) / (f64::EPSILON * length)
+    }
+}
+
 /// Rattler mask by iterative removal: repeatedly drop particles with fewer than
 /// `D + 1` contacts among the remaining ones (removing their contacts too)
-/// until none is left to drop.
+/// until none is left to drop. Every overlapping pair counts, also one at
+/// the rounding level: the lower end of a contact opening holds the opening
+/// contact a few ulps deep, and leaving it out would make a backbone particle
+/// whose other `D` contacts are compressed a "rattler" of that state (its
+/// forces dropped from P). Rattlers are kept force-free instead, placed at
+/// the centre of their cages (`crate::minimize::place_rattlers`), and one
+/// that still presses shows in [`super::Observables::rattler_pressing`].
 #[must_use]
 pub fn rattlers<const D: usize>(n: usize, contacts: &[Contact<D>]) -> Vec<bool> {
     let mut rattler = vec![false; n];

@@ -6,7 +6,9 @@ mod forces;
 mod potential;
 mod stress;
 
-pub use contacts::{Contact, ContactNetwork, find_contacts, isostatic_count, rattlers};
+pub use contacts::{
+    Contact, ContactNetwork, ROUNDING_OVERLAP_ULPS, find_contacts, isostatic_count, rattlers,
+};
 pub use forces::{ForceField, ForceScales};
 pub use potential::{PairTerms, PowerLaw};
 pub use stress::Observables;

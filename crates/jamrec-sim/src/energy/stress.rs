@@ -30,6 +30,8 @@ pub struct Observables<const D: usize> {
     pub pressure: f64,
     /// `Sigma = -S_xy = L^-d dU/dgamma`.
     pub shear_stress: f64,
+    /// Box length `L` (the unit of [`Self::rattler_overlap_ulps`]).
+    pub box_len: f64,
 }
 
 impl<const D: usize> Observables<D> {
@@ -55,6 +57,7 @@ impl<const D: usize> Observables<D> {
             n_isostatic: isostatic_count(D, n_nonrattlers),
             pressure: stress.trace() / D as f64,
             shear_stress: -stress[(0, 1)],
+            box_len: packing.sim_box.box_len,
             contacts,
             rattler,
             backbone,
@@ -77,6 +80,25 @@ impl<const D: usize> Observables<D> {
             .iter()
             .map(|&k| (self.contacts[k].i as u32, self.contacts[k].j as u32))
             .collect()
+    }
+
+    /// The largest overlap of a contact that involves a rattler, in units of
+    /// `eps_mach L` (0 when no rattler touches anything). A rattler carries no
+    /// force: above [`super::ROUNDING_OVERLAP_ULPS`] the particle still
+    /// presses on its neighbours, and the state is not balanced.
+    #[must_use]
+    pub fn rattler_overlap_ulps(&self) -> f64 {
+        self.contacts
+            .iter()
+            .filter(|c| self.rattler[c.i] || self.rattler[c.j])
+            .fold(0.0f64, |m, c| m.max(c.overlap_in(self.box_len)))
+    }
+
+    /// Whether a rattler presses on a neighbour
+    /// ([`Self::rattler_overlap_ulps`] above the rounding level).
+    #[must_use]
+    pub fn rattler_pressing(&self) -> bool {
+        self.rattler_overlap_ulps() > super::ROUNDING_OVERLAP_ULPS
     }
 
     /// Indices of rattlers.

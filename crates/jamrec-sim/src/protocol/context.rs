@@ -190,7 +190,8 @@ impl<'a, const D: usize> Context<'a, D> {
                 t0,
             ));
         }
-        for round in 0..2 {
+        let mut placed = false;
+        for round in 0..3 {
             let mut p = packing.clone();
             let r = self.newton(&mut p, &mut tally);
             last_newton = Some(r.status);
@@ -203,11 +204,24 @@ impl<'a, const D: usize> Context<'a, D> {
                     t0,
                 ));
             }
-            if round == 1 || status != MinimizerStatus::Handoff {
+            if round == 2 {
                 break;
             }
-            // Newton could not finish the hand-off state (wrong network or a
-            // saddle): FIRE on to its own floor, then Newton once more.
+            if status == MinimizerStatus::Handoff {
+                // Newton could not finish the hand-off state (wrong network
+                // or a saddle): FIRE on to its own floor, then Newton once
+                // more.
+            } else if !placed && self.place_pressing(&mut packing) {
+                // FIRE stopped on a saddle where a particle the rattler rule
+                // removes is squeezed between neighbours (two collinear
+                // compressed contacts: no net force on it, none on FIRE's
+                // velocity). Placed at the centre of its cage it carries no
+                // force, and the backbone it pressed on is out of balance:
+                // FIRE relaxes the rearrangement from there.
+                placed = true;
+            } else {
+                break;
+            }
             self.counters.newton_fallbacks += 1;
             let fr = minimize(&mut packing, &mut self.field, &self.params.fire);
             self.count_fire(&fr);
@@ -222,6 +236,13 @@ impl<'a, const D: usize> Context<'a, D> {
             && last_newton.is_some_and(|s| s != NewtonStatus::NoBackbone)
         {
             status = MinimizerStatus::NewtonFailed;
+            // Its rattlers still go to the centre of their cages (Newton
+            // placed them only on its own copy): a rattler carries no force
+            // in a recorded state, balanced or not.
+            let obs = crate::energy::Observables::measure(&packing, &mut self.field);
+            if !obs.backbone.is_empty() {
+                crate::minimize::place_rattlers(&mut packing, &obs.rattler);
+            }
         }
         Ok(self.finish(
             packing,
@@ -230,6 +251,18 @@ impl<'a, const D: usize> Context<'a, D> {
             (tally.0, tally.1, evals0),
             t0,
         ))
+    }
+
+    /// When a rattler of `packing` presses on a neighbour
+    /// ([`crate::energy::Observables::rattler_pressing`]), places the
+    /// rattlers at the centre of their cages and returns true.
+    fn place_pressing(&mut self, packing: &mut Packing<D>) -> bool {
+        let obs = crate::energy::Observables::measure(packing, &mut self.field);
+        if obs.backbone.is_empty() || !obs.rattler_pressing() {
+            return false;
+        }
+        crate::minimize::place_rattlers(packing, &obs.rattler);
+        true
     }
 
     fn finish(
@@ -255,11 +288,21 @@ impl<'a, const D: usize> Context<'a, D> {
         t
     }
 
-    /// Reference mode: FIRE to its floor.
+    /// Reference mode: FIRE to its floor, then the rattlers placed at the
+    /// centre of their cages ([`crate::minimize::place_rattlers`]).
     fn relax_fire(&mut self, mut packing: Packing<D>) -> Result<RelaxedState<D>, ProtocolError> {
         self.check_box(&packing)?;
         let t0 = Instant::now();
         let report: FireReport = minimize(&mut packing, &mut self.field, &self.params.fire);
+        // The rattler rule belongs to the observables (issue 18): FIRE stops
+        // with rattlers wherever its last iterations left them, touching a
+        // neighbour at its force tolerance; placed at the centre of their
+        // cages they carry no force, and one that still presses shows.
+        let obs = crate::energy::Observables::measure(&packing, &mut self.field);
+        // An unjammed state (no backbone) has no cages.
+        if !obs.backbone.is_empty() {
+            crate::minimize::place_rattlers(&mut packing, &obs.rattler);
+        }
         self.counters.minimizations += 1;
         self.count_fire(&report);
         let mut t = RelaxedState::measure(packing, report, &mut self.field);

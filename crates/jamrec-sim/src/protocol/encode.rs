@@ -29,6 +29,7 @@ pub fn newton_code(s: Option<NewtonStatus>) -> i32 {
         Some(NewtonStatus::NetworkChanged) => msg::NewtonOutcome::NetworkChanged,
         Some(NewtonStatus::NoBackbone) => msg::NewtonOutcome::NoBackbone,
         Some(NewtonStatus::StepCap) => msg::NewtonOutcome::StepCap,
+        Some(NewtonStatus::RattlerPressing) => msg::NewtonOutcome::RattlerPressing,
     }) as i32
 }
 
@@ -42,12 +43,15 @@ pub const CONVERGED_FLOOR_UNITS: f64 = 4.0;
 /// rounding floor (measured on the state itself, not taken from the
 /// minimizer's status), or unjammed. A state without a backbone has no net
 /// force to balance and counts as converged. An iteration-capped FIRE state
-/// never does.
+/// never does, nor a state in which a rattler presses on a neighbour
+/// ([`crate::energy::Observables::rattler_pressing`]: the rattler rule
+/// dropped forces it still carries).
 #[must_use]
 pub fn is_converged<const D: usize>(t: &RelaxedState<D>) -> bool {
     match t.report.status {
         MinimizerStatus::Unjammed => true,
         MinimizerStatus::IterationCap => false,
+        _ if t.obs.rattler_pressing() => false,
         // NaN ratios (no backbone) are not above the floor.
         _ => {
             t.balance
@@ -206,6 +210,7 @@ pub fn packing_state<const D: usize>(
         next_event_pressure: finite_or_zero(soft.next_event.3),
         newton_outcome: newton_code(t.newton),
         converged: is_converged(t),
+        rattler_overlap: t.obs.rattler_overlap_ulps(),
     }
 }
 

@@ -202,11 +202,16 @@ fn fold_push_of<const D: usize>(
     crate::elastic::fold_push(&from.packing, &from.obs)
 }
 
-/// Whether `trial` is a stable state: its pinned backbone Hessian is
+/// Whether `trial` is a stable state: converged (force balanced on the
+/// backbone's own contacts, no rattler pressing on a neighbour:
+/// [`super::encode::is_converged`]) and its pinned backbone Hessian is
 /// positive definite. A state without a backbone (unjammed) has nothing to
 /// be unstable. The one Cholesky factorization is counted with `trial`, so
 /// that the step message carries it and a resumed run counts the same.
 fn check_stable<const D: usize>(ctx: &mut Context<'_, D>, trial: &mut RelaxedState<D>) -> bool {
+    if !super::encode::is_converged(trial) {
+        return false;
+    }
     ctx.counters.factorizations += 1;
     trial.factorizations += 1;
     let bb = crate::elastic::Backbone::new(&trial.obs, trial.packing.sim_box.volume());

@@ -38,7 +38,7 @@ impl<const D: usize> RelaxedState<D> {
         let obs = Observables::measure(&packing, field);
         let mut forces = vec![Vector::<D>::zeros(); packing.len()];
         field.energy_forces(&packing, &mut forces);
-        let balance = force_balance(&packing, &obs, &forces);
+        let balance = force_balance(&packing, &obs);
         let m = forces.iter().map(|f| f.norm()).sum::<f64>() / forces.len().max(1) as f64;
         let report = FireReport {
             mean_force_sq: m * m,

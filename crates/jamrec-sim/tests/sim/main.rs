@@ -8,5 +8,6 @@ mod derivatives;
 mod moduli;
 mod newton;
 mod protocol;
+mod rattlers;
 mod reference;
 mod space;

@@ -87,9 +87,7 @@ fn check_onset<const D: usize>(n: usize, seed: u64) -> Onset {
             NeighborParams::default(),
         );
         let obs = Observables::measure(&p, &mut field);
-        let mut f = vec![Vector::<D>::zeros(); p.len()];
-        field.energy_forces(&p, &mut f);
-        let bal = jamrec_sim::elastic::force_balance(&p, &obs, &f);
+        let bal = jamrec_sim::elastic::force_balance(&p, &obs);
         assert!(
             bal.max_force_ratio <= 4.0 * bal.floor_ratio,
             "D={D} n={n} seed={seed}: residual {:e}, floor {:e}",

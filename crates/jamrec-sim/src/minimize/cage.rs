@@ -1,0 +1,512 @@
+//! Rattlers placed at the centre of their cage (PHYSICS.md 2; issue 18,
+//! phase B).
+//!
+//! A rattler carries no force: in a balanced state every overlap it has is
+//! at the rounding level ([`crate::energy::ROUNDING_OVERLAP_ULPS`]). Where it
+//! sits inside its cage is then arbitrary, and a minimizer leaves it wherever
+//! its history put it (parked an ulp from a neighbour), so that the phi at
+//! which its cage closes, and every state recorded near it, would depend on
+//! that history. [`place_rattlers`] puts each rattler at the position that
+//! maximises its smallest surface gap `r_kj - sigma_kj` to every other
+//! particle, the backbone frozen: the centre of the largest (additively
+//! weighted) empty ball of the cage, a function of the cage alone.
+//!
+//! The maximiser of `t(x) = min_j g_j(x)`, `g_j(x) = |x - x_j| - sigma_kj`,
+//! is found in two phases:
+//! 1. **Ascent.** With the near-active set `A` (gaps within
+//!    [`ACTIVE_TOLERANCE`] of the smallest), the direction of steepest ascent
+//!    of the min is the min-norm point `w` of the convex hull of the unit
+//!    vectors `n_j = (x - x_j)/|x - x_j|`, `j` in `A`; every `g_j` is convex,
+//!    so along `w` each gap grows at least as fast as its linearization, and
+//!    the step to the first inactive gap the linear model says will become
+//!    smallest raises `t` by at least `|w|` times the step (monotone ascent).
+//!    It stops when `|w|` vanishes (0 lies in the hull: a stationary point).
+//! 2. **Polish.** At the maximum `d + 1` gaps are equal (two cannot be: with
+//!    `n_1 = -n_2` a sideways move increases both). Newton's method on
+//!    `g_j(x) = t` for those `d + 1` gaps gives `(x, t)` to rounding, accepted
+//!    when its Lagrange multipliers (`sum l_j n_j = 0`, `sum l_j = 1`) are
+//!    non-negative and every other gap is at least `t`: a strict local
+//!    maximum, reached from any start inside the same cage.
+//!
+//! Rattlers in contact with each other (a dimer) are placed in turn, each in
+//! the cage made by the backbone and the other rattlers, sweeping in index
+//! order until no rattler moves ([`CAGE_SWEEPS`] at most): the fixed point is
+//! the configuration in which every rattler is centred in its own cage.
+//!
+//! A rattler whose largest smallest gap is negative has no force-free
+//! position: its cage has closed. Placed there it overlaps `d + 1` particles
+//! equally, so the rattler rule no longer removes it (it joins the
+//! backbone) once that overlap is above the rounding level.
+
+use crate::space::{Packing, Vector};
+
+/// Gaps within this fraction of the cage scale (the largest contact
+/// distance) of the smallest count as active in the ascent: near the maximum
+/// the ascent's active set holds the `d + 1` gaps the polish equates.
+pub const ACTIVE_TOLERANCE: f64 = 1e-7;
+
+/// Gaps within this fraction of the cage scale of the smallest are the
+/// candidates of the polish (the `d + 1` it equates are chosen among them).
+pub const POLISH_TOLERANCE: f64 = 1e-5;
+
+/// Most sweeps over the rattlers.
+pub const CAGE_SWEEPS: u32 = 30;
+
+/// Most ascent steps per placement.
+pub const ASCENT_STEPS: u32 = 400;
+
+/// A particle farther than this many largest diameters (surface to surface)
+/// from a rattler is not part of its cage.
+pub const CAGE_RANGE: f64 = 2.0;
+
+/// What a placement did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CageReport {
+    /// Rattlers placed.
+    pub rattlers: usize,
+    /// Sweeps run.
+    pub sweeps: u32,
+    /// Largest move of a rattler in the first sweep.
+    pub max_move: f64,
+    /// Rattlers whose placement was only the ascent's (the polish found no
+    /// strict maximum: a degenerate cage).
+    pub unpolished: usize,
+    /// The smallest gap of the rattler with the smallest one, after placement
+    /// (`+inf` without rattlers); negative when a cage has closed.
+    pub min_gap: f64,
+}
+
+/// Places every rattler (`rattler[k]`) at the centre of its cage, the other
+/// particles fixed (see the module docs). Positions are changed in place.
+pub fn place_rattlers<const D: usize>(packing: &mut Packing<D>, rattler: &[bool]) -> CageReport {
+    let mut report = CageReport {
+        min_gap: f64::INFINITY,
+        ..CageReport::default()
+    };
+    let movers: Vec<usize> = (0..packing.len()).filter(|&k| rattler[k]).collect();
+    report.rattlers = movers.len();
+    if movers.is_empty() {
+        return report;
+    }
+    let scale = packing.max_diameter();
+    let mut polished = vec![true; packing.len()];
+    for sweep in 0..CAGE_SWEEPS {
+        report.sweeps = sweep + 1;
+        let mut largest = 0.0f64;
+        for &k in &movers {
+            let (rel, sigma) = cage(packing, k, scale);
+            if rel.is_empty() {
+                continue;
+            }
+            let (y, _, ok) = place_one(&rel, &sigma, scale);
+            polished[k] = ok;
+            packing.positions[k] += y;
+            largest = largest.max(y.norm());
+        }
+        if sweep == 0 {
+            report.max_move = largest;
+        }
+        if largest <= 16.0 * f64::EPSILON * scale {
+            break;
+        }
+    }
+    report.unpolished = movers.iter().filter(|&&k| !polished[k]).count();
+    for &k in &movers {
+        let (rel, sigma) = cage(packing, k, scale);
+        let t = rel
+            .iter()
+            .zip(&sigma)
+            .fold(f64::INFINITY, |m, (r, s)| m.min(r.norm() - s));
+        report.min_gap = report.min_gap.min(t);
+    }
+    report
+}
+
+/// The cage of particle `k`: minimum-image separations `x_k - x_j` and
+/// contact distances of every particle within [`CAGE_RANGE`] largest
+/// diameters (surface to surface).
+fn cage<const D: usize>(packing: &Packing<D>, k: usize, scale: f64) -> (Vec<Vector<D>>, Vec<f64>) {
+    let (mut rel, mut sigma) = (Vec::new(), Vec::new());
+    let xk = packing.positions[k];
+    for (j, (xj, dj)) in packing.positions.iter().zip(&packing.diameters).enumerate() {
+        if j == k {
+            continue;
+        }
+        let r = packing.sim_box.min_image(xk - xj);
+        let s = 0.5 * (packing.diameters[k] + dj);
+        if r.norm() - s < CAGE_RANGE * scale {
+            rel.push(r);
+            sigma.push(s);
+        }
+    }
+    (rel, sigma)
+}
+
+/// Gaps and unit vectors at displacement `y`.
+fn gaps<const D: usize>(
+    rel: &[Vector<D>],
+    sigma: &[f64],
+    y: &Vector<D>,
+) -> (Vec<f64>, Vec<Vector<D>>) {
+    rel.iter()
+        .zip(sigma)
+        .map(|(r0, s)| {
+            let r = r0 + y;
+            let n = r.norm();
+            (n - s, r / n)
+        })
+        .unzip()
+}
+
+/// The displacement that puts one particle at the maximum of its smallest
+/// gap, that maximum, and whether the polish confirmed it (see the module
+/// docs). `rel[j] = x_k - x_j` at the start.
+#[must_use]
+pub fn place_one<const D: usize>(
+    rel: &[Vector<D>],
+    sigma: &[f64],
+    scale: f64,
+) -> (Vector<D>, f64, bool) {
+    let mut y = Vector::<D>::zeros();
+    // 1. Ascent.
+    for _ in 0..ASCENT_STEPS {
+        let (g, n) = gaps(rel, sigma, &y);
+        let m = g.iter().copied().fold(f64::INFINITY, f64::min);
+        let active: Vec<usize> = (0..g.len())
+            .filter(|&j| g[j] <= m + ACTIVE_TOLERANCE * scale)
+            .collect();
+        let hull: Vec<Vector<D>> = active.iter().map(|&j| n[j]).collect();
+        let w = min_norm_point(&hull);
+        let rate = w.norm();
+        if rate <= 1e-9 {
+            // Stationary to first order. With fewer than d independent
+            // active normals (a particle squeezed on the line between two
+            // neighbours, or the plane of three) it is a saddle of the
+            // smallest gap, not its maximum: every active gap grows to
+            // second order across it.
+            match sideways(rel, sigma, &y, &hull, m, scale) {
+                Some(next) => {
+                    y = next;
+                    continue;
+                }
+                None => break,
+            }
+        }
+        let d = w / rate;
+        let mut step = 0.5 * scale;
+        for j in 0..g.len() {
+            // Active gaps grow at least at `rate` along `d` (`n_j . w >=
+            // |w|^2` for every point of the hull): only the others limit
+            // the step.
+            if g[j] <= m + ACTIVE_TOLERANCE * scale {
+                continue;
+            }
+            let slope = n[j].dot(&d);
+            if slope < rate {
+                step = step.min((g[j] - m) / (rate - slope));
+            }
+        }
+        if !(step * rate > f64::EPSILON * scale) {
+            break;
+        }
+        y += d * step;
+    }
+    // 2. Polish on d + 1 equal gaps.
+    let (g, _) = gaps(rel, sigma, &y);
+    let m = g.iter().copied().fold(f64::INFINITY, f64::min);
+    let mut order: Vec<usize> = (0..g.len()).collect();
+    order.sort_by(|&a, &b| g[a].total_cmp(&g[b]).then(a.cmp(&b)));
+    let near: Vec<usize> = order
+        .iter()
+        .copied()
+        .take_while(|&j| g[j] <= m + POLISH_TOLERANCE * scale)
+        .take(8)
+        .collect();
+    let mut best: Option<(Vector<D>, f64)> = None;
+    if near.len() > D {
+        for subset in subsets(near.len(), D + 1) {
+            let set: Vec<usize> = subset.iter().map(|&i| near[i]).collect();
+            if let Some((yp, t)) = polish(rel, sigma, &set, y, m, scale)
+                && best.is_none_or(|(_, tb)| t > tb)
+            {
+                best = Some((yp, t));
+            }
+        }
+    }
+    match best {
+        Some((yp, t)) => (yp, t, true),
+        None => (y, m, false),
+    }
+}
+
+/// A step off a first-order stationary point whose active normals span
+/// fewer than `d` dimensions: along the first direction orthogonal to all
+/// of them (right singular vector of a vanishing singular value), the sign
+/// and length (halved from `scale / 8`) that raise the smallest gap most.
+/// `None` when the normals span every direction (a true maximum) or no such
+/// step raises it.
+fn sideways<const D: usize>(
+    rel: &[Vector<D>],
+    sigma: &[f64],
+    y: &Vector<D>,
+    hull: &[Vector<D>],
+    m: f64,
+    scale: f64,
+) -> Option<Vector<D>> {
+    let mut a = nalgebra::DMatrix::<f64>::zeros(hull.len().max(D), D);
+    for (row, v) in hull.iter().enumerate() {
+        for c in 0..D {
+            a[(row, c)] = v[c];
+        }
+    }
+    let svd = a.svd(false, true);
+    let vt = svd.v_t?;
+    let k = (0..D).find(|&k| svd.singular_values[k] <= 1e-8)?;
+    let dir = Vector::<D>::from_iterator((0..D).map(|c| vt[(k, c)]));
+    let smallest = |p: &Vector<D>| {
+        let (g, _) = gaps(rel, sigma, p);
+        g.into_iter().fold(f64::INFINITY, f64::min)
+    };
+    let mut h = scale / 8.0;
+    for _ in 0..40 {
+        let (up, down) = (y + dir * h, y - dir * h);
+        let (gu, gd) = (smallest(&up), smallest(&down));
+        if gu.max(gd) > m {
+            return Some(if gu >= gd { up } else { down });
+        }
+        h *= 0.5;
+    }
+    None
+}
+
+/// Newton's method on `g_j(y) = t`, `j` in `set` (`d + 1` gaps), from `(y,
+/// m)`; `Some` when it converges to a strict local maximum of the smallest
+/// gap near `y` (non-negative multipliers, no other gap below `t`).
+fn polish<const D: usize>(
+    rel: &[Vector<D>],
+    sigma: &[f64],
+    set: &[usize],
+    y0: Vector<D>,
+    t0: f64,
+    scale: f64,
+) -> Option<(Vector<D>, f64)> {
+    let k = D + 1;
+    let (mut y, mut t) = (y0, t0);
+    let mut done = false;
+    for _ in 0..40 {
+        let mut jac = nalgebra::DMatrix::<f64>::zeros(k, k);
+        let mut res = nalgebra::DVector::<f64>::zeros(k);
+        for (row, &j) in set.iter().enumerate() {
+            let r = rel[j] + y;
+            let nr = r.norm();
+            for a in 0..D {
+                jac[(row, a)] = r[a] / nr;
+            }
+            jac[(row, D)] = -1.0;
+            res[row] = nr - sigma[j] - t;
+        }
+        let dx = jac.lu().solve(&(-res))?;
+        for a in 0..D {
+            y[a] += dx[a];
+        }
+        t += dx[D];
+        if dx.amax() <= 4.0 * f64::EPSILON * scale {
+            done = true;
+            break;
+        }
+    }
+    if !done || (y - y0).norm() > 1e-3 * scale || !t.is_finite() {
+        return None;
+    }
+    // Multipliers: sum l_j n_j = 0, sum l_j = 1.
+    let mut a = nalgebra::DMatrix::<f64>::zeros(k, k);
+    for (col, &j) in set.iter().enumerate() {
+        let r = rel[j] + y;
+        let n = r / r.norm();
+        for row in 0..D {
+            a[(row, col)] = n[row];
+        }
+        a[(D, col)] = 1.0;
+    }
+    let mut rhs = nalgebra::DVector::<f64>::zeros(k);
+    rhs[D] = 1.0;
+    let l = a.lu().solve(&rhs)?;
+    if l.iter().any(|&v| !(v >= -1e-9)) {
+        return None;
+    }
+    let (g, _) = gaps(rel, sigma, &y);
+    if g.iter().any(|&gj| gj < t - 64.0 * f64::EPSILON * scale) {
+        return None;
+    }
+    Some((y, t))
+}
+
+/// The point of smallest norm in the convex hull of `v` (zero when the hull
+/// holds the origin), by enumeration of the faces: for every subset of at
+/// most `D + 1` points, the projection of the origin onto its affine hull,
+/// kept when its barycentric weights are non-negative. The hulls here hold
+/// a few unit vectors.
+#[must_use]
+pub fn min_norm_point<const D: usize>(v: &[Vector<D>]) -> Vector<D> {
+    let mut best: Option<Vector<D>> = None;
+    let count = v.len().min(12);
+    for size in 1..=(D + 1).min(count) {
+        for subset in subsets(count, size) {
+            let Some(p) = affine_projection(v, &subset) else {
+                continue;
+            };
+            if best.is_none_or(|b| p.norm_squared() < b.norm_squared()) {
+                best = Some(p);
+            }
+        }
+    }
+    best.unwrap_or_else(Vector::<D>::zeros)
+}
+
+/// Projection of the origin onto the affine hull of `v[subset]`, if its
+/// barycentric weights are all non-negative (the point is in the face).
+fn affine_projection<const D: usize>(v: &[Vector<D>], subset: &[usize]) -> Option<Vector<D>> {
+    let m = subset.len();
+    if m == 1 {
+        return Some(v[subset[0]]);
+    }
+    // p = v0 + sum_i c_i (v_i - v0); Gram system for c.
+    let v0 = v[subset[0]];
+    let e: Vec<Vector<D>> = subset[1..].iter().map(|&i| v[i] - v0).collect();
+    let mut gram = nalgebra::DMatrix::<f64>::zeros(m - 1, m - 1);
+    let mut rhs = nalgebra::DVector::<f64>::zeros(m - 1);
+    for a in 0..m - 1 {
+        for b in 0..m - 1 {
+            gram[(a, b)] = e[a].dot(&e[b]);
+        }
+        rhs[a] = -v0.dot(&e[a]);
+    }
+    let c = gram.clone().cholesky()?.solve(&rhs);
+    let w0 = 1.0 - c.sum();
+    if w0 < -1e-12 || c.iter().any(|&x| x < -1e-12) {
+        return None;
+    }
+    let mut p = v0;
+    for (ci, ei) in c.iter().zip(&e) {
+        p += ei * *ci;
+    }
+    Some(p)
+}
+
+/// Every `size`-subset of `0..n`, in lexicographic order.
+fn subsets(n: usize, size: usize) -> Vec<Vec<usize>> {
+    let mut out = Vec::new();
+    let mut idx: Vec<usize> = (0..size).collect();
+    if size > n {
+        return out;
+    }
+    loop {
+        out.push(idx.clone());
+        let mut i = size;
+        while i > 0 && idx[i - 1] == n - size + i - 1 {
+            i -= 1;
+        }
+        if i == 0 {
+            return out;
+        }
+        idx[i - 1] += 1;
+        for k in i..size {
+            idx[k] = idx[k - 1] + 1;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::space::SimBox;
+
+    /// A disk of diameter 1 among three disks of diameter `big` at the
+    /// vertices of an equilateral triangle of side `a`, centred at `c`: the
+    /// centre of the cage is the triangle's centre, with gap
+    /// `a / sqrt(3) - (1 + big) / 2` (closed form).
+    fn triangle_cage(start: Vector<2>) -> Packing<2> {
+        let (a, big) = (2.6, 1.4);
+        let c = Vector::<2>::new(5.0, 5.0);
+        let rho = a / 3f64.sqrt();
+        let mut positions: Vec<Vector<2>> = (0..3)
+            .map(|k| {
+                let th =
+                    std::f64::consts::FRAC_PI_2 + f64::from(k) * 2.0 * std::f64::consts::PI / 3.0;
+                c + Vector::<2>::new(th.cos(), th.sin()) * rho
+            })
+            .collect();
+        positions.push(c + start);
+        Packing {
+            positions,
+            diameters: vec![big, big, big, 1.0],
+            sim_box: SimBox::new(20.0),
+        }
+    }
+
+    #[test]
+    fn a_disk_in_a_triangular_cage_goes_to_its_centre_from_any_start() {
+        let rattler = [false, false, false, true];
+        let gap = 2.6 / 3f64.sqrt() - 1.2;
+        let mut ends = Vec::new();
+        for start in [
+            Vector::<2>::new(0.0, 0.0),
+            Vector::<2>::new(0.2, -0.05),
+            Vector::<2>::new(-0.1, 0.25),
+            Vector::<2>::new(0.0, -0.2),
+        ] {
+            let mut p = triangle_cage(start);
+            let r = place_rattlers(&mut p, &rattler);
+            assert_eq!(r.unpolished, 0);
+            assert!((r.min_gap - gap).abs() < 1e-14, "{} vs {gap}", r.min_gap);
+            let x = p.positions[3];
+            assert!((x - Vector::<2>::new(5.0, 5.0)).norm() < 1e-14, "{x:?}");
+            ends.push(x);
+        }
+        // History independence: every start ends within a few ulps.
+        for e in &ends {
+            assert!((e - ends[0]).norm() < 8.0 * f64::EPSILON * 5.0);
+        }
+    }
+
+    #[test]
+    fn a_squeezed_disk_leaves_the_line_between_two_neighbours() {
+        // Two collinear neighbours pressing on it (overlap 0.05 each) and a
+        // cage of four more farther out: the placement moves it off the
+        // line to a force-free position.
+        let c = Vector::<2>::new(5.0, 5.0);
+        let mut positions = vec![
+            c + Vector::<2>::new(-1.15, 0.0),
+            c + Vector::<2>::new(1.15, 0.0),
+            c + Vector::<2>::new(0.0, 1.6),
+            c + Vector::<2>::new(0.0, -1.7),
+        ];
+        positions.push(c);
+        let mut p = Packing {
+            positions,
+            diameters: vec![1.4; 4].into_iter().chain([1.0]).collect(),
+            sim_box: SimBox::new(20.0),
+        };
+        let r = place_rattlers(&mut p, &[false, false, false, false, true]);
+        assert!(r.min_gap > 0.0, "{r:?}");
+        // The gaps to the two side neighbours and the nearer of the top and
+        // bottom ones are equal at the maximum.
+        let g = |j: usize| (p.positions[4] - p.positions[j]).norm() - 1.2;
+        assert!((g(0) - g(1)).abs() < 1e-14 && (g(0) - g(2)).abs() < 1e-14);
+        assert!(g(3) > g(0));
+    }
+
+    #[test]
+    fn min_norm_points_of_small_hulls() {
+        let v = [Vector::<2>::new(1.0, 1.0), Vector::<2>::new(1.0, -1.0)];
+        assert!((min_norm_point(&v) - Vector::<2>::new(1.0, 0.0)).norm() < 1e-15);
+        let tri = [
+            Vector::<2>::new(1.0, 0.0),
+            Vector::<2>::new(-0.5, 0.8),
+            Vector::<2>::new(-0.5, -0.8),
+        ];
+        assert!(min_norm_point(&tri).norm() < 1e-15);
+        assert_eq!(subsets(4, 2).len(), 6);
+        assert_eq!(subsets(5, 3).len(), 10);
+    }
+}
