@@ -146,6 +146,19 @@ fn point_jump_and_rattler_changes_are_classified_by_continuity() {
     assert_eq!(slow.kind, ChangeKind::Jump);
 }
 
+/// `c` with the networks `lo` and `up` on its lower and upper ends.
+fn with_networks(mut c: Message, lo: &[(u32, u32)], up: &[(u32, u32)]) -> Message {
+    if let Message::Change(c) = &mut c {
+        for (end, net) in [(&mut c.lower, lo), (&mut c.upper, up)] {
+            let s = end.as_mut().expect("an end");
+            s.contact_i = net.iter().map(|x| x.0).collect();
+            s.contact_j = net.iter().map(|x| x.1).collect();
+            s.n_contacts = net.len() as u32;
+        }
+    }
+    c
+}
+
 fn stream() -> Vec<Message> {
     let a = [(0, 1), (0, 2), (1, 2)];
     let b = [(0, 1), (0, 2), (1, 2), (2, 3)];
@@ -154,10 +167,18 @@ fn stream() -> Vec<Message> {
     v.extend(state(0, 1e-6, &a, 0.10, 0));
     v.extend(state(1, 2e-6, &a, 0.08, 0));
     v.extend(state(2, 4e-6, &b, 0.30, 1));
-    v.push(change(0, 1, 3e-6, |w| 0.3 * w, 0.07, 0.31, 1, 0, 0));
+    v.push(with_networks(
+        change(0, 1, 3e-6, |w| 0.3 * w, 0.07, 0.31, 1, 0, 0),
+        &a,
+        &b,
+    ));
     v.extend(state(3, 8e-6, &b, 0.28, 1));
     v.extend(state(4, 1.6e-5, &c, 0.20, 1));
-    v.push(change(1, 3, 1.2e-5, |_| 0.05, 0.27, 0.21, 1, 1, 0));
+    v.push(with_networks(
+        change(1, 3, 1.2e-5, |_| 0.05, 0.27, 0.21, 1, 1, 0),
+        &b,
+        &c,
+    ));
     v.push(Message::End(msg::RunEnd::default()));
     v
 }
@@ -166,7 +187,19 @@ fn stream() -> Vec<Message> {
 fn families_changes_and_the_exact_decomposition_of_a_constructed_stream() {
     let a = analyze(&stream(), true).expect("analysis");
     let f = families(&a.trajectory);
-    assert_eq!(f.iter().map(|f| f.len()).collect::<Vec<_>>(), vec![2, 2, 1]);
+    // Ladder states 2, 2, 1; each change's lower end closes a family, its
+    // upper end opens the next.
+    assert_eq!(
+        f.iter().map(|f| f.states.len()).collect::<Vec<_>>(),
+        vec![2, 2, 1]
+    );
+    assert_eq!(f.iter().map(|f| f.len()).collect::<Vec<_>>(), vec![3, 4, 2]);
+    assert_eq!(
+        f.iter()
+            .map(|f| (f.opened_by, f.closed_by))
+            .collect::<Vec<_>>(),
+        vec![(None, Some(0)), (Some(0), Some(1)), (Some(1), None)]
+    );
     assert_eq!(
         f.iter().map(|f| f.number).collect::<Vec<_>>(),
         vec![1, 2, 3]

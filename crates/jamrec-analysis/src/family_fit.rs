@@ -1,9 +1,25 @@
 //! The fits of one trajectory's families (PHYSICS.md 6): `G`, `G_a` and
 //! `G_n` each fitted by `A P^e - B P` over the same states, and the scales
 //! `P_0`, `G_0` of the `G` fit. One rule for every view (tables, JSON,
-//! Parquet, figures): the states fitted are those with a finite `P > 0` and
-//! finite `G`, `G_a`, `G_n`, and a family is fitted only if it has at least
-//! [`MIN_FIT_STATES`] of them.
+//! Parquet, figures): the states fitted are the family's members (its ladder
+//! states and the end states of the changes that open and close it, see
+//! [`crate::families`]) with a finite `P > 0` and finite `G`, `G_a`, `G_n`,
+//! and a family is fitted only if it has at least [`MIN_FIT_STATES`] of
+//! them.
+//!
+//! # Change ends as fit points
+//!
+//! Every recorded change carries its two end states with their moduli
+//! (`ContactChange::lower_moduli`, `upper_moduli`): the same `P`, `G`,
+//! `G_a`, `G_n` as a ladder state, measured on a converged state of the
+//! family (the lower end on the family below the change, the upper end on
+//! the one above). So they are fitted like ladder states: a family gets up
+//! to two more points, at its very ends, where the ladder samples it least,
+//! and a family with one ladder state and both ends is fitted. A family
+//! closed by a jump ends at the instability, where the family approaches a
+//! fold; its lower end is fitted like the rest (issue 20 item 3 decides how
+//! a fit treats the states near a fold). Unjammed ends (`P = 0`) are no
+//! members, so never fitted.
 
 use crate::fit::{FamilyFit, fit_family, scales};
 use crate::{Family, Trajectory};
@@ -14,7 +30,7 @@ use crate::{Family, Trajectory};
 pub const MIN_FIT_STATES: usize = 3;
 
 /// A family's fittable states as columns (finite `P > 0`, finite `G`,
-/// `G_a`, `G_n`), in ladder order.
+/// `G_a`, `G_n`), ladder states and change ends, in path order.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct FamilyColumns {
     /// `P`.
@@ -32,7 +48,7 @@ impl FamilyColumns {
     #[must_use]
     pub fn of(t: &Trajectory, f: &Family) -> Self {
         let mut c = Self::default();
-        for s in f.states.iter().filter_map(|&k| t.states.get(k)) {
+        for s in &f.points(t) {
             if s.pressure.is_finite()
                 && s.pressure > 0.0
                 && s.g.is_finite()
@@ -67,18 +83,34 @@ pub struct FittedFamily {
     /// 1-based number along the trajectory (1 is the family at onset).
     #[serde(rename = "family")]
     pub number: usize,
-    /// Number of states.
+    /// Number of ladder states.
     pub states: usize,
-    /// Ladder index of its first state.
+    /// Number of change ends among its members (0, 1 or 2): the upper end
+    /// of the change that opens it, the lower end of the one that closes it.
+    pub change_ends: usize,
+    /// Ladder index of its first ladder state; for a family that holds none,
+    /// the ladder state below it (the opening change's `from_state_index`).
     pub first_state: u64,
-    /// Lowest pressure of its states.
+    /// `change_index` of the change that opens it (`None`: the first ladder
+    /// state, or no recorded change; see [`crate::Family::opened_by`]).
+    pub opened_by: Option<u64>,
+    /// `change_index` of the change that closes it.
+    pub closed_by: Option<u64>,
+    /// Lowest pressure of its members (ladder states and change ends).
     pub pressure_min: f64,
-    /// Highest pressure of its states.
+    /// Highest pressure of its members.
     pub pressure_max: f64,
+    /// Lowest packing fraction of its members.
+    pub phi_min: f64,
+    /// Highest packing fraction of its members.
+    pub phi_max: f64,
     /// `N_c`.
     pub n_contacts: u32,
     /// `N_c - N_c^0`.
     pub excess_contacts: i32,
+    /// Number of states fitted (ladder states and change ends with finite
+    /// `P > 0` and moduli): `columns.len()`.
+    pub fitted: usize,
     /// The states fitted (see the module).
     #[serde(skip)]
     pub columns: FamilyColumns,
@@ -110,18 +142,28 @@ impl FittedFamily {
         let g_affine = fit(&columns.g_affine);
         let g_nonaffine = fit(&columns.g_nonaffine);
         let sc = g.as_ref().and_then(|g| scales(g.a, g.b, alpha));
+        let change = |k: Option<usize>| k.and_then(|k| t.changes.get(k));
+        let first_state = f
+            .states
+            .first()
+            .and_then(|&k| t.states.get(k))
+            .map(|s| s.index)
+            .or_else(|| change(f.opened_by).map(|c| c.from_state_index))
+            .unwrap_or(0);
         Self {
             number: f.number,
-            states: f.len(),
-            first_state: f
-                .states
-                .first()
-                .and_then(|&k| t.states.get(k))
-                .map_or(0, |s| s.index),
+            states: f.states.len(),
+            change_ends: f.n_change_ends(),
+            first_state,
+            opened_by: change(f.opened_by).map(|c| c.change_index),
+            closed_by: change(f.closed_by).map(|c| c.change_index),
             pressure_min: f.pressure_min,
             pressure_max: f.pressure_max,
+            phi_min: f.phi_min,
+            phi_max: f.phi_max,
             n_contacts: f.n_contacts,
             excess_contacts: f.excess_contacts,
+            fitted: columns.len(),
             columns,
             g,
             g_affine,

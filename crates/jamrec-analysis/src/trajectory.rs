@@ -35,6 +35,61 @@ pub struct StatePoint {
     pub window_missed: bool,
 }
 
+impl StatePoint {
+    /// A recorded state with its moduli (NaN moduli without them).
+    #[must_use]
+    pub fn of(s: &msg::PackingState, moduli: Option<&msg::Moduli>) -> Self {
+        let mut p = Self {
+            index: s.state_index,
+            target: s.pressure_target,
+            pressure: s.pressure,
+            phi: s.phi,
+            n_contacts: s.n_contacts,
+            excess_contacts: s.excess_contacts,
+            n_rattlers: s.rattlers.len(),
+            network: s
+                .contact_i
+                .iter()
+                .copied()
+                .zip(s.contact_j.iter().copied())
+                .collect(),
+            g: f64::NAN,
+            g_affine: f64::NAN,
+            g_nonaffine: f64::NAN,
+            bulk: f64::NAN,
+            window_missed: s.window_missed,
+        };
+        if let Some(m) = moduli {
+            p.set_moduli(m);
+        }
+        p
+    }
+
+    fn set_moduli(&mut self, m: &msg::Moduli) {
+        self.g = m.g;
+        self.g_affine = m.g_affine;
+        self.g_nonaffine = m.g_nonaffine;
+        self.bulk = m.bulk;
+    }
+
+    /// Jammed: `P > 0` and a backbone (a state of no family otherwise:
+    /// after a collapse, before the re-jamming).
+    #[must_use]
+    pub fn is_jammed(&self) -> bool {
+        self.pressure > 0.0 && !self.network.is_empty()
+    }
+}
+
+/// Which end of a bracketed change.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum End {
+    /// The last state of the lower network (`ContactChange::lower`).
+    Lower,
+    /// The first state of the upper network (`ContactChange::upper`).
+    Upper,
+}
+
 /// A trajectory: its header, accepted states in order and its contact changes.
 #[derive(Clone, Debug)]
 pub struct Trajectory {
@@ -69,33 +124,11 @@ impl Trajectory {
         for m in messages {
             match m {
                 Message::State(s) if s.phase == msg::Phase::Ladder as i32 => {
-                    pending = Some(StatePoint {
-                        index: s.state_index,
-                        target: s.pressure_target,
-                        pressure: s.pressure,
-                        phi: s.phi,
-                        n_contacts: s.n_contacts,
-                        excess_contacts: s.excess_contacts,
-                        n_rattlers: s.rattlers.len(),
-                        network: s
-                            .contact_i
-                            .iter()
-                            .copied()
-                            .zip(s.contact_j.iter().copied())
-                            .collect(),
-                        g: f64::NAN,
-                        g_affine: f64::NAN,
-                        g_nonaffine: f64::NAN,
-                        bulk: f64::NAN,
-                        window_missed: s.window_missed,
-                    });
+                    pending = Some(StatePoint::of(s, None));
                 }
                 Message::Moduli(md) if md.phase == msg::Phase::Ladder as i32 => {
                     if let Some(mut s) = pending.take().filter(|s| s.index == md.state_index) {
-                        s.g = md.g;
-                        s.g_affine = md.g_affine;
-                        s.g_nonaffine = md.g_nonaffine;
-                        s.bulk = md.bulk;
+                        s.set_moduli(md);
                         states.push(s);
                     }
                 }
@@ -113,6 +146,19 @@ impl Trajectory {
             changes,
             complete,
         })
+    }
+
+    /// The recorded end state `end` of change `k` (an index into
+    /// [`Self::changes`]) with its recorded moduli (NaN moduli when the
+    /// change has none); `None` when the change lacks that state.
+    #[must_use]
+    pub fn change_end(&self, k: usize, end: End) -> Option<StatePoint> {
+        let c = self.changes.get(k)?;
+        let (s, m) = match end {
+            End::Lower => (c.lower.as_ref()?, c.lower_moduli.as_ref()),
+            End::Upper => (c.upper.as_ref()?, c.upper_moduli.as_ref()),
+        };
+        Some(StatePoint::of(s, m))
     }
 
     /// Exponent alpha of the potential.

@@ -4,7 +4,8 @@ use std::fmt::Write;
 
 use anyhow::Context as _;
 use jamrec::analysis::{
-    ChangeKind, ClassifiedChange, Decomposed, EnsembleAnalysis, FittedFamily, analyze_ensemble,
+    ChangeKind, ClassifiedChange, Decomposed, EnsembleAnalysis, Family, FittedFamily, RunAnalysis,
+    Trajectory, analyze_ensemble,
 };
 use serde_json::{Value, json};
 
@@ -45,21 +46,83 @@ impl<'a, T: serde::Serialize> RunView<'a, T> {
     }
 }
 
-/// A family in `families` (without its fits).
+/// A family in `families` (without its fits): its members are its ladder
+/// states (`states` of them, at ladder indices `ladder_states`) and
+/// `change_ends` change ends (the upper end of change `opened_by`, the
+/// lower end of change `closed_by`).
 #[derive(serde::Serialize)]
 struct FamilyView {
     number: usize,
+    members: usize,
     states: usize,
+    change_ends: usize,
+    ladder_states: Vec<u64>,
     first_state: u64,
+    opened_by: Option<u64>,
+    closed_by: Option<u64>,
     pressure_min: f64,
     pressure_max: f64,
+    phi_min: f64,
+    phi_max: f64,
     n_contacts: u32,
     excess_contacts: i32,
+    isostatic: bool,
 }
 
+impl FamilyView {
+    fn of(t: &Trajectory, f: &FittedFamily, fam: &Family) -> Self {
+        Self {
+            number: f.number,
+            members: f.states + f.change_ends,
+            states: f.states,
+            change_ends: f.change_ends,
+            ladder_states: fam
+                .states
+                .iter()
+                .filter_map(|&k| t.states.get(k))
+                .map(|s| s.index)
+                .collect(),
+            first_state: f.first_state,
+            opened_by: f.opened_by,
+            closed_by: f.closed_by,
+            pressure_min: f.pressure_min,
+            pressure_max: f.pressure_max,
+            phi_min: f.phi_min,
+            phi_max: f.phi_max,
+            n_contacts: f.n_contacts,
+            excess_contacts: f.excess_contacts,
+            isostatic: f.is_isostatic(),
+        }
+    }
+}
+
+/// A run's families, with how many hold no ladder state and how many of
+/// their members are ladder states and change ends.
 #[derive(serde::Serialize)]
 struct Families {
+    n_families: usize,
+    n_without_ladder_states: usize,
+    n_ladder_state_members: usize,
+    n_change_end_members: usize,
     families: Vec<FamilyView>,
+}
+
+impl Families {
+    fn of(a: &RunAnalysis) -> Self {
+        let families: Vec<FamilyView> = a
+            .fits
+            .iter()
+            .zip(&a.families)
+            .map(|(f, fam)| FamilyView::of(&a.trajectory, f, fam))
+            .collect();
+        Self {
+            n_families: families.len(),
+            n_without_ladder_states: families.iter().filter(|f| f.states == 0).count(),
+            n_ladder_state_members: families.iter().map(|f| f.states).sum(),
+            n_change_end_members: families.iter().map(|f| f.change_ends).sum(),
+            families,
+        }
+    }
 }
 
 #[derive(serde::Serialize)]
@@ -150,24 +213,7 @@ fn render_with(
 fn run_json(which: TableKind, r: &Loaded) -> anyhow::Result<Value> {
     let a = &r.analysis;
     match which {
-        TableKind::Families => to_value(&RunView::of(
-            r,
-            Families {
-                families: a
-                    .fits
-                    .iter()
-                    .map(|f| FamilyView {
-                        number: f.number,
-                        states: f.states,
-                        first_state: f.first_state,
-                        pressure_min: f.pressure_min,
-                        pressure_max: f.pressure_max,
-                        n_contacts: f.n_contacts,
-                        excess_contacts: f.excess_contacts,
-                    })
-                    .collect(),
-            },
-        )),
+        TableKind::Families => to_value(&RunView::of(r, Families::of(a))),
         TableKind::Changes => {
             let (n_point, n_jump, n_degenerate, n_unresolved) = count_kinds(&a.changes);
             to_value(&RunView::of(
@@ -281,20 +327,45 @@ fn table(which: TableKind, runs: &[Loaded]) -> String {
     match which {
         TableKind::Families => {
             for r in runs {
-                let _ = writeln!(o, "{}", run_label(r));
+                let fs = Families::of(&r.analysis);
                 let _ = writeln!(
                     o,
-                    "{:>6} {:>6} {:>12} {:>12} {:>6} {:>7}",
-                    "family", "states", "P_min", "P_max", "N_c", "Nc-Nc0"
+                    "{}: {} families ({} without a ladder state); members: {} ladder states, {} change ends",
+                    run_label(r),
+                    fs.n_families,
+                    fs.n_without_ladder_states,
+                    fs.n_ladder_state_members,
+                    fs.n_change_end_members
                 );
-                for f in &r.analysis.fits {
+                let _ = writeln!(
+                    o,
+                    "{:>6} {:>6} {:>4} {:>6} {:>6} {:>12} {:>12} {:>10} {:>10} {:>6} {:>7}",
+                    "family",
+                    "ladder",
+                    "ends",
+                    "opened",
+                    "closed",
+                    "P_min",
+                    "P_max",
+                    "phi_min",
+                    "phi_max",
+                    "N_c",
+                    "Nc-Nc0"
+                );
+                let change = |c: Option<u64>| c.map_or_else(|| "-".into(), |c| c.to_string());
+                for f in &fs.families {
                     let _ = writeln!(
                         o,
-                        "{:>6} {:>6} {:>12} {:>12} {:>6} {:>7}",
+                        "{:>6} {:>6} {:>4} {:>6} {:>6} {:>12} {:>12} {:>10} {:>10} {:>6} {:>7}",
                         f.number,
                         f.states,
+                        f.change_ends,
+                        change(f.opened_by),
+                        change(f.closed_by),
                         fmt(f.pressure_min),
                         fmt(f.pressure_max),
+                        fixed(f.phi_min, 6),
+                        fixed(f.phi_max, 6),
                         f.n_contacts,
                         f.excess_contacts
                     );
@@ -380,9 +451,11 @@ fn table(which: TableKind, runs: &[Loaded]) -> String {
                 );
                 let _ = writeln!(
                     o,
-                    "{:>6} {:>6} {:>7} {:>12} {:>12} {:>12} {:>12} {:>10} {:>12} {:>12}",
+                    "{:>6} {:>6} {:>4} {:>6} {:>7} {:>12} {:>12} {:>12} {:>12} {:>10} {:>12} {:>12}",
                     "family",
-                    "states",
+                    "ladder",
+                    "ends",
+                    "fitted",
                     "Nc-Nc0",
                     "A",
                     "sigma_A",
@@ -396,9 +469,11 @@ fn table(which: TableKind, runs: &[Loaded]) -> String {
                     let g = f.g.as_ref();
                     let _ = writeln!(
                         o,
-                        "{:>6} {:>6} {:>7} {:>12} {:>12} {:>12} {:>12} {:>10} {:>12} {:>12}",
+                        "{:>6} {:>6} {:>4} {:>6} {:>7} {:>12} {:>12} {:>12} {:>12} {:>10} {:>12} {:>12}",
                         f.number,
                         f.states,
+                        f.change_ends,
+                        f.fitted,
                         f.excess_contacts,
                         fmt_opt(g.map(|g| g.a)),
                         fmt_opt(g.map(|g| g.sigma_a)),

@@ -30,6 +30,9 @@ impl Table {
     pub(super) fn u64(&mut self, name: &str, v: Vec<u64>) {
         self.col(name, Arc::new(UInt64Array::from(v)));
     }
+    pub(super) fn opt_u64(&mut self, name: &str, v: Vec<Option<u64>>) {
+        self.col(name, Arc::new(UInt64Array::from(v)));
+    }
     pub(super) fn u32(&mut self, name: &str, v: Vec<u32>) {
         self.col(name, Arc::new(UInt32Array::from(v)));
     }

@@ -352,16 +352,33 @@ fn families_table(members: &[&ArchiveInput<'_>]) -> Table {
         "family",
         fits.iter().map(|(_, f)| f.number as u32).collect(),
     );
+    // Members: `states` ladder states and `change_ends` change ends (the
+    // upper end of change `opened_by`, the lower end of `closed_by`);
+    // `fitted` of them have finite P > 0 and moduli.
     t.u32(
         "states",
         fits.iter().map(|(_, f)| f.states as u32).collect(),
+    );
+    t.u32(
+        "change_ends",
+        fits.iter().map(|(_, f)| f.change_ends as u32).collect(),
+    );
+    t.u32(
+        "fitted",
+        fits.iter().map(|(_, f)| f.fitted as u32).collect(),
+    );
+    t.opt_u64("opened_by", fits.iter().map(|(_, f)| f.opened_by).collect());
+    t.opt_u64("closed_by", fits.iter().map(|(_, f)| f.closed_by).collect());
+    t.u32(
+        "n_contacts",
+        fits.iter().map(|(_, f)| f.n_contacts).collect(),
     );
     t.i32(
         "excess_contacts",
         fits.iter().map(|(_, f)| f.excess_contacts).collect(),
     );
     // In name order, as the columns of this table always were.
-    let columns: [(&str, FamilyValue); 12] = [
+    let columns: [(&str, FamilyValue); 14] = [
         ("a", |f| f.g.map(|x| x.a)),
         ("a_affine", |f| f.g_affine.map(|x| x.a)),
         ("a_nonaffine", |f| f.g_nonaffine.map(|x| x.a)),
@@ -370,6 +387,8 @@ fn families_table(members: &[&ArchiveInput<'_>]) -> Table {
         ("b_nonaffine", |f| f.g_nonaffine.map(|x| x.b)),
         ("g0", |f| f.g0),
         ("p0", |f| f.p0),
+        ("phi_max", |f| Some(f.phi_max)),
+        ("phi_min", |f| Some(f.phi_min)),
         ("pressure_max", |f| Some(f.pressure_max)),
         ("pressure_min", |f| Some(f.pressure_min)),
         ("sigma_a", |f| f.g.map(|x| x.sigma_a)),

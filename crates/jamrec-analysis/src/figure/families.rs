@@ -86,7 +86,7 @@ pub(super) fn g_vs_p_isostatic(ctx: &FigureInputs<'_>) -> Option<Spec> {
     let caption = format!(
         "Shear modulus G vs pressure P along the isostatic onset family (N_c = N_c^0) of {used} of {} trajectories \
          (thin lines, one colour per (N, α) group); dashed: the family's least-squares fit G = A P^e − B P, \
-         e = (α−2)/(α−1) ({fitted} fits, families of ≥ {MIN_FIT_STATES} states). Log x, linear y (G changes sign).",
+         e = (α−2)/(α−1) ({fitted} fits, families of ≥ {MIN_FIT_STATES} fitted states, ladder states and change ends). Log x, linear y (G changes sign).",
         ctx.runs.len()
     );
     Some(Spec::new(
@@ -187,7 +187,7 @@ fn coefficient_histograms(
     }
     let caption = format!(
         "{what}, one histogram per (d, α), bars of the (N, α) groups side by side in each bin. \
-         Families of ≥ {MIN_FIT_STATES} states. {}.",
+         Families of ≥ {MIN_FIT_STATES} fitted states (ladder states and change ends). {}.",
         counts.join("; ")
     );
     let cols = if panels.len() >= 2 { 2 } else { 1 };
@@ -261,7 +261,7 @@ pub(super) fn collapse(ctx: &FigureInputs<'_>) -> Option<Spec> {
         return None;
     }
     let caption = format!(
-        "Collapse of {n_fam} families (all families of ≥ {MIN_FIT_STATES} states whose fit has A > 0 and B > 0): \
+        "Collapse of {n_fam} families (all families of ≥ {MIN_FIT_STATES} fitted states, ladder states and change ends, whose fit has A > 0 and B > 0): \
          (G/G₀)(P/P₀)^(−c) vs P/P₀, c = (α−3/2)/(α−1), with P₀ = (A/B)^(α−1), G₀ = A^(α−1) B^(2−α) from each \
          family's own fit; dashed: the master curve (x^e − x) x^(−c) = x^(−h) − x^h, e = (α−2)/(α−1), \
          h = 1/(2(α−1)), which a family follows exactly if its G is exactly A P^e − B P. Log x, linear y."
