@@ -9,6 +9,7 @@ mod analysis;
 mod archive_ipc;
 mod cli;
 mod common;
+mod families;
 mod fuzz_reader;
 mod golden;
 mod recording;

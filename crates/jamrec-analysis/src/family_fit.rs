@@ -19,7 +19,9 @@
 //! closed by a jump ends at the instability, where the family approaches a
 //! fold; its lower end is fitted like the rest (issue 20 item 3 decides how
 //! a fit treats the states near a fold). Unjammed ends (`P = 0`) are no
-//! members, so never fitted.
+//! members, so never fitted. A member that repeats the one before it (the
+//! same P and phi: a jump that lands in a ladder target's window records its
+//! upper end and the ladder state as one state) is fitted once.
 
 use crate::fit::{FamilyFit, fit_family, scales};
 use crate::{Family, Trajectory};
@@ -48,7 +50,15 @@ impl FamilyColumns {
     #[must_use]
     pub fn of(t: &Trajectory, f: &Family) -> Self {
         let mut c = Self::default();
+        let mut prev: Option<(u64, u64)> = None;
         for s in &f.points(t) {
+            // A jump that lands in a ladder target's window records one
+            // state twice, as its upper end and as the ladder state (the
+            // same P and phi): fitted once.
+            let key = (s.pressure.to_bits(), s.phi.to_bits());
+            if prev.replace(key) == Some(key) {
+                continue;
+            }
             if s.pressure.is_finite()
                 && s.pressure > 0.0
                 && s.g.is_finite()
