@@ -328,10 +328,10 @@ fn table(which: TableKind, runs: &[Loaded]) -> String {
         TableKind::Families => {
             for r in runs {
                 let fs = Families::of(&r.analysis);
+                let _ = writeln!(o, "{}", run_label(r));
                 let _ = writeln!(
                     o,
-                    "{}: {} families ({} without a ladder state); members: {} ladder states, {} change ends",
-                    run_label(r),
+                    "{} families ({} without a ladder state); members: {} ladder states, {} change ends",
                     fs.n_families,
                     fs.n_without_ladder_states,
                     fs.n_ladder_state_members,
