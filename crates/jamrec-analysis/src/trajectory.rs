@@ -150,7 +150,9 @@ impl Trajectory {
 
     /// The recorded end state `end` of change `k` (an index into
     /// [`Self::changes`]) with its recorded moduli (NaN moduli when the
-    /// change has none); `None` when the change lacks that state.
+    /// change has none); `None` when the change lacks that state. Its
+    /// `index` and `target` are the end's own recorded `state_index` and
+    /// `pressure_target`.
     #[must_use]
     pub fn change_end(&self, k: usize, end: End) -> Option<StatePoint> {
         let c = self.changes.get(k)?;
