@@ -283,6 +283,45 @@ fn newton_protocol_resumes_from_every_state_to_the_same_messages() {
     resume_from_every_state(&params);
 }
 
+#[test]
+fn newton_after_fire_iteration_caps_finishes_states_counts_the_caps_and_resumes() {
+    // FIRE capped at 400 iterations: most minimizations from an affine
+    // compression stop at the cap, and Newton is tried after it (issue 18).
+    // The steps it finishes are NEWTON with the cap flagged, the run end
+    // counts every cap, and a resumed run counts the same.
+    let mut params = RunParams::new(2, 32, 2.0, 1);
+    params.protocol.pressure_min = 1e-6;
+    params.protocol.pressure_max = 1e-3;
+    params.protocol.per_decade = 2;
+    params.protocol.mode = jamrec::protocol::ProtocolMode::Newton;
+    params.fire.max_iterations = 400;
+    params.no_timings = true;
+    let dir = jamrec::scratch::tempdir().expect("tempdir");
+    let (_, live) = record(dir.path(), &params);
+    let (mut caps, mut rescued) = (0u64, 0u64);
+    for m in &live {
+        if let Message::Step(s) = m {
+            let capped = s.fire_iteration_cap
+                || s.minimizer_status == msg::MinimizerStatus::IterationCap as i32;
+            caps += u64::from(capped);
+            if s.fire_iteration_cap && s.minimizer_status == msg::MinimizerStatus::Newton as i32 {
+                rescued += 1;
+                assert_eq!(s.newton_outcome, msg::NewtonOutcome::Converged as i32);
+            }
+        }
+    }
+    let end = live
+        .iter()
+        .find_map(|m| match m {
+            Message::End(e) => Some(e.clone()),
+            _ => None,
+        })
+        .expect("run end");
+    assert!(rescued > 0, "no capped FIRE state finished by Newton");
+    assert_eq!(end.n_iteration_caps, caps);
+    resume_from_every_state(&params);
+}
+
 fn resume_from_every_state(params: &RunParams) {
     let dir = jamrec::scratch::tempdir().expect("tempdir");
     let (_, live) = record(dir.path(), params);

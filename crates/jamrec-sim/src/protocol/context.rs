@@ -25,7 +25,9 @@ pub struct Counters {
     pub minimizations: u64,
     /// FIRE iterations in all minimizations.
     pub fire_iterations: u64,
-    /// Minimizations that hit the iteration cap.
+    /// Minimizations in which FIRE hit its iteration cap (once per
+    /// minimization, however many FIRE runs it took; Newton may have
+    /// finished the state after the cap: the step's `fire_iteration_cap`).
     pub iteration_caps: u64,
     /// Newton steps accepted.
     pub newton_steps: u64,
@@ -126,9 +128,6 @@ impl<'a, const D: usize> Context<'a, D> {
     fn count_fire(&mut self, r: &FireReport) {
         self.counters.fire_iterations += r.iterations;
         self.counters.force_evaluations += r.iterations + 1;
-        if r.status == MinimizerStatus::IterationCap {
-            self.counters.iteration_caps += 1;
-        }
     }
 
     fn check_box(&self, packing: &Packing<D>) -> Result<(), ProtocolError> {
@@ -178,10 +177,11 @@ impl<'a, const D: usize> Context<'a, D> {
         self.count_fire(&fr);
         let mut iterations = fr.iterations;
         let mut status = fr.status;
-        if matches!(
-            status,
-            MinimizerStatus::Unjammed | MinimizerStatus::IterationCap
-        ) {
+        // Newton is tried after the iteration cap too (issue 18): a capped
+        // FIRE state is often one Newton step from balance. `capped` keeps
+        // the cap counted when Newton finishes it.
+        let mut capped = status == MinimizerStatus::IterationCap;
+        if status == MinimizerStatus::Unjammed {
             return Ok(self.finish(
                 packing,
                 iterations,
@@ -196,13 +196,16 @@ impl<'a, const D: usize> Context<'a, D> {
             let r = self.newton(&mut p, &mut tally);
             last_newton = Some(r.status);
             if r.status == NewtonStatus::Converged {
-                return Ok(self.finish(
+                let mut t = self.finish(
                     p,
                     iterations,
                     (MinimizerStatus::Newton, last_newton),
                     (tally.0, tally.1, evals0),
                     t0,
-                ));
+                );
+                t.fire_capped = capped;
+                self.counters.iteration_caps += u64::from(capped);
+                return Ok(t);
             }
             if round == 2 {
                 break;
@@ -227,13 +230,18 @@ impl<'a, const D: usize> Context<'a, D> {
             self.count_fire(&fr);
             iterations += fr.iterations;
             status = fr.status;
+            capped |= status == MinimizerStatus::IterationCap;
         }
         // Newton was tried on FIRE's state and could not finish it: the
         // state is recorded as such, with Newton's reason, not under FIRE's
-        // status (format 1.3). An unjammed state needs no Newton, and a state
-        // without a backbone has nothing for it to balance.
-        if status != MinimizerStatus::Unjammed
-            && last_newton.is_some_and(|s| s != NewtonStatus::NoBackbone)
+        // status (format 1.3), unless FIRE stopped at its iteration cap
+        // (kept: the cap is the first thing wrong with it). An unjammed
+        // state needs no Newton, and a state without a backbone has nothing
+        // for it to balance.
+        if !matches!(
+            status,
+            MinimizerStatus::Unjammed | MinimizerStatus::IterationCap
+        ) && last_newton.is_some_and(|s| s != NewtonStatus::NoBackbone)
         {
             status = MinimizerStatus::NewtonFailed;
             // Its rattlers still go to the centre of their cages (Newton
@@ -244,13 +252,16 @@ impl<'a, const D: usize> Context<'a, D> {
                 crate::minimize::place_rattlers(&mut packing, &obs.rattler);
             }
         }
-        Ok(self.finish(
+        let mut t = self.finish(
             packing,
             iterations,
             (status, last_newton),
             (tally.0, tally.1, evals0),
             t0,
-        ))
+        );
+        t.fire_capped = capped;
+        self.counters.iteration_caps += u64::from(capped);
+        Ok(t)
     }
 
     /// When a rattler of `packing` presses on a neighbour
@@ -305,6 +316,9 @@ impl<'a, const D: usize> Context<'a, D> {
         }
         self.counters.minimizations += 1;
         self.count_fire(&report);
+        if report.status == MinimizerStatus::IterationCap {
+            self.counters.iteration_caps += 1;
+        }
         let mut t = RelaxedState::measure(packing, report, &mut self.field);
         t.force_evaluations = report.iterations + 1;
         self.counters.minimize_time += t0.elapsed();

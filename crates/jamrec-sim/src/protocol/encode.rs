@@ -102,6 +102,7 @@ pub fn step_message<const D: usize>(t: &RelaxedState<D>, l: StepLabel) -> msg::C
         max_force_ratio: t.balance.max_force_ratio,
         force_evaluations: t.force_evaluations,
         newton_outcome: newton_code(t.newton),
+        fire_iteration_cap: t.fire_capped,
     }
 }
 

@@ -141,7 +141,9 @@ pub fn resume_point<const D: usize>(
                 {
                     counters.newton_only += 1;
                 }
-                if s.minimizer_status == msg::MinimizerStatus::IterationCap as i32 {
+                if s.minimizer_status == msg::MinimizerStatus::IterationCap as i32
+                    || s.fire_iteration_cap
+                {
                     counters.iteration_caps += 1;
                 }
                 if s.phase == msg::Phase::Ladder as i32

@@ -29,6 +29,9 @@ pub struct RelaxedState<const D: usize> {
     pub force_evaluations: u64,
     /// How its last Newton solve ended (`None`: Newton was not tried).
     pub newton: Option<NewtonStatus>,
+    /// FIRE reached its iteration cap on the way (Newton may have finished
+    /// the state after it).
+    pub fire_capped: bool,
 }
 
 impl<const D: usize> RelaxedState<D> {
@@ -54,6 +57,7 @@ impl<const D: usize> RelaxedState<D> {
             factorizations: 0,
             force_evaluations: 0,
             newton: None,
+            fire_capped: report.status == crate::minimize::MinimizerStatus::IterationCap,
         }
     }
 
