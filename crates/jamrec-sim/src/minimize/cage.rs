@@ -206,7 +206,8 @@ pub fn place_one<const D: usize>(
                 step = step.min((g[j] - m) / (rate - slope));
             }
         }
-        if !(step * rate > f64::EPSILON * scale) {
+        // NaN (a degenerate gap) stops too.
+        if (step * rate).partial_cmp(&(f64::EPSILON * scale)) != Some(std::cmp::Ordering::Greater) {
             break;
         }
         y += d * step;
@@ -331,7 +332,8 @@ fn polish<const D: usize>(
     let mut rhs = nalgebra::DVector::<f64>::zeros(k);
     rhs[D] = 1.0;
     let l = a.lu().solve(&rhs)?;
-    if l.iter().any(|&v| !(v >= -1e-9)) {
+    // A NaN multiplier is not a non-negative one.
+    if l.iter().any(|&v| v.is_nan() || v < -1e-9) {
         return None;
     }
     let (g, _) = gaps(rel, sigma, &y);

@@ -29,7 +29,7 @@ fn smallest_gap<const D: usize>(p: &Packing<D>, k: usize) -> f64 {
 /// here from the contact list, not by the simulator's balance routine.
 fn backbone_balance_floors<const D: usize>(p: &Packing<D>, obs: &Observables<D>) -> f64 {
     let mut f = vec![Vector::<D>::zeros(); p.len()];
-    let (mut sum, mut kmax, mut fmax, mut m) = (0.0, 0.0f64, 0.0f64, 0usize);
+    let (mut kmax, mut fmax) = (0.0f64, 0.0f64);
     for c in &obs.contacts {
         if obs.rattler[c.i] || obs.rattler[c.j] {
             continue;
@@ -37,12 +37,10 @@ fn backbone_balance_floors<const D: usize>(p: &Packing<D>, obs: &Observables<D>)
         let fij = c.rij * (-c.terms.du / c.r);
         f[c.i] += fij;
         f[c.j] -= fij;
-        sum += -c.terms.du;
         kmax = kmax.max(c.terms.d2u);
         fmax = fmax.max(-c.terms.du);
-        m += 1;
     }
-    let mean = sum / m as f64;
+    // (max|F| / <|f|>) / (eps (L k_max + f_max) / <|f|>): the mean cancels.
     let worst = (0..p.len())
         .filter(|&i| !obs.rattler[i])
         .map(|i| f[i].norm())
