@@ -260,8 +260,23 @@ pub struct ClassifiedChange {
     /// `c_v = u / (|Delta ln phi| max|x|)`: the same displacement per unit
     /// width (the width rule's statistic).
     pub continuity_velocity: f64,
-    /// `DeltaG = G(P*+) - G(P*-)`, from the bracket's end states.
+    /// `DeltaG = G(P*+) - G(P*-)`. For a jump (or an unresolved change)
+    /// whose lower end lies past its family's pressure maximum (`B < 0`, on
+    /// the way to a fold) and whose recording holds that family's state at
+    /// the maximum (format 1.3, `lower_pressure_max`), `G(P*-)` is taken
+    /// there: that is where a pressure-controlled protocol leaves the family,
+    /// and `G` is finite there, while it runs to minus infinity at the fold
+    /// (issue 18 item 5). Otherwise from the bracket's end states.
     pub delta_g: f64,
+    /// `G(upper end) - G(lower end)` whatever the lower end (equal to
+    /// `delta_g` unless `delta_g_at_pressure_max`).
+    pub delta_g_lower_end: f64,
+    /// `delta_g` was taken from the lower family's pressure maximum.
+    pub delta_g_at_pressure_max: bool,
+    /// The lower end's bulk modulus `B` is negative: it lies between its
+    /// family's pressure maximum and a fold (a marginal state, kept out of
+    /// fits and means by the replay's statistics that say so).
+    pub lower_past_pressure_max: bool,
     /// `N_c - N_c^0` before the change.
     pub excess_before: i32,
     /// The protocol stopped bracketing its interval here
@@ -424,7 +439,15 @@ fn history_slope(c: &msg::ContactChange) -> f64 {
 pub fn classify(c: &msg::ContactChange, header: &msg::RunHeader) -> ClassifiedChange {
     let slope = history_slope(c);
     let disp = c.max_nonaffine_displacement;
+    // The classifier reads the recorded B whatever its solver (a
+    // pseudo-inverse's B only widens the band it allows); DeltaG and the
+    // pressure-maximum flag read only usable moduli.
     let bulk = |m: &Option<msg::Moduli>| m.as_ref().map_or(f64::NAN, |m| m.bulk);
+    let usable_bulk = |m: &Option<msg::Moduli>| {
+        m.as_ref()
+            .filter(|m| crate::trajectory::usable_moduli(m))
+            .map_or(f64::NAN, |m| m.bulk)
+    };
     let (c_p, c_x) = match (&c.lower, &c.upper) {
         (Some(l), Some(u)) => continuity(
             l,
@@ -473,7 +496,25 @@ pub fn classify(c: &msg::ContactChange, header: &msg::RunHeader) -> ClassifiedCh
         (true, true) => ChangeKind::Point,
         (true, false) => ChangeKind::Degenerate,
     };
-    let g = |m: &Option<msg::Moduli>| m.as_ref().map_or(f64::NAN, |m| m.g);
+    let g = |m: &Option<msg::Moduli>| {
+        m.as_ref()
+            .filter(|m| crate::trajectory::usable_moduli(m))
+            .map_or(f64::NAN, |m| m.g)
+    };
+    let delta_g_lower_end = g(&c.upper_moduli) - g(&c.lower_moduli);
+    let at_max = matches!(kind, ChangeKind::Jump | ChangeKind::Unresolved)
+        && c.lower_pressure_max_moduli.is_some();
+    let past_max = usable_bulk(&c.lower_moduli) < 0.0;
+    let delta_g = if at_max {
+        g(&c.upper_moduli) - g(&c.lower_pressure_max_moduli)
+    } else if past_max && matches!(kind, ChangeKind::Jump | ChangeKind::Unresolved) {
+        // Past the maximum with no maximum recorded (an older recording, or
+        // the continuation down did not reach it): the lower end's G is on
+        // the fold's divergence, not a modulus the family had. Unavailable.
+        f64::NAN
+    } else {
+        delta_g_lower_end
+    };
     ClassifiedChange {
         change_index: c.change_index,
         from_state: c.from_state_index,
@@ -494,7 +535,10 @@ pub fn classify(c: &msg::ContactChange, header: &msg::RunHeader) -> ClassifiedCh
         continuity_pressure: c_p,
         continuity_positions: c_x,
         continuity_velocity: velocity,
-        delta_g: g(&c.upper_moduli) - g(&c.lower_moduli),
+        delta_g,
+        delta_g_lower_end,
+        delta_g_at_pressure_max: at_max,
+        lower_past_pressure_max: past_max,
         excess_before,
         excess_after,
         interval_truncated: c.interval_truncated,
@@ -557,6 +601,45 @@ mod tests {
             protocol: msg::Protocol::Newton as i32,
             ..Default::default()
         }
+    }
+
+    #[test]
+    fn a_jump_past_its_familys_pressure_maximum_takes_delta_g_at_the_maximum() {
+        let p = 1e-6;
+        let lo = state(1e-6, 1.0, p, 0);
+        // A jump: P falls by 10 % at fixed positions.
+        let up = state(1e-6, 1.0 - 2.0 * f64::EPSILON, 0.9 * p, 1);
+        let g = |g: f64, bulk: f64, solver: msg::Solver| msg::Moduli {
+            g,
+            bulk,
+            solver: solver as i32,
+            ..Default::default()
+        };
+        let chol = msg::Solver::SparseCholesky;
+        let mut c = change(lo.clone(), up.clone(), (-3e3, 0.2));
+        c.lower_moduli = Some(g(-1e4, -3e3, chol));
+        c.upper_moduli = Some(g(0.02, 0.2, chol));
+        // No maximum recorded: the lower end's G is the fold's divergence,
+        // DeltaG unavailable.
+        let none = classify(&c, &newton());
+        assert_eq!(none.kind, ChangeKind::Jump);
+        assert!(none.lower_past_pressure_max && !none.delta_g_at_pressure_max);
+        assert!(none.delta_g.is_nan());
+        assert!((none.delta_g_lower_end - (0.02 + 1e4)).abs() < 1e-9);
+        // With the family's state at its maximum: G there.
+        c.lower_pressure_max_moduli = Some(g(0.005, 0.0, chol));
+        let at = classify(&c, &newton());
+        assert!(at.delta_g_at_pressure_max);
+        assert!((at.delta_g - 0.015).abs() < 1e-15);
+        // Moduli from LU or the pseudo-inverse (a saddle or a marginal
+        // state) are not used: the lower end's B is then unknown, not past
+        // the maximum, and DeltaG is unavailable.
+        c.lower_pressure_max_moduli = None;
+        c.lower_moduli = Some(g(2.1e4, 5.8e3, msg::Solver::SparseLu));
+        let lu = classify(&c, &newton());
+        assert!(!lu.lower_past_pressure_max && lu.delta_g.is_nan());
+        c.lower_moduli = Some(g(2.5e4, 7.1e3, msg::Solver::DenseEigen));
+        assert!(classify(&c, &newton()).delta_g.is_nan());
     }
 
     #[test]

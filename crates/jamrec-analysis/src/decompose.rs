@@ -5,8 +5,11 @@
 //! continuous) count as point changes here: `--exclude-point` leaves out both;
 //! unresolved changes (a Newton bracket too wide to judge) always count, as
 //! jumps do.
-//! `DeltaG` is taken from the bracket's end states (the state
-//! just above minus the state just below `P*`), which are 1e-4 apart in P.
+//! `DeltaG` is the state just above minus the state just below `P*`
+//! ([`ClassifiedChange::delta_g`]): for a jump whose lower end lies past its
+//! family's pressure maximum (on the way to a fold, where `G` runs to minus
+//! infinity), the state below is the family's state at its maximum, recorded
+//! with the change (format 1.3); otherwise the bracket's lower end.
 
 use super::{ChangeKind, ClassifiedChange, Trajectory};
 

@@ -65,11 +65,15 @@ impl StatePoint {
         p
     }
 
+    /// The recorded moduli, unless they come from the dense pseudo-inverse
+    /// ([`usable_moduli`]): then `G` and `B` are unavailable (NaN).
     fn set_moduli(&mut self, m: &msg::Moduli) {
-        self.g = m.g;
-        self.g_affine = m.g_affine;
-        self.g_nonaffine = m.g_nonaffine;
-        self.bulk = m.bulk;
+        if usable_moduli(m) {
+            self.g = m.g;
+            self.g_affine = m.g_affine;
+            self.g_nonaffine = m.g_nonaffine;
+            self.bulk = m.bulk;
+        }
     }
 
     /// Jammed: `P > 0` and a backbone (a state of no family otherwise:
@@ -168,4 +172,19 @@ impl Trajectory {
     pub fn alpha(&self) -> f64 {
         self.header.alpha
     }
+}
+
+/// Whether a state's recorded moduli can be used: solved by Cholesky (the
+/// pinned Hessian positive definite: a stable state), or nothing to solve (no
+/// backbone). Sparse LU and the dense eigen pseudo-inverse are the
+/// protocol's fallbacks when Cholesky fails, i.e. when the state is a saddle
+/// or marginal: past a fold on its family's unstable branch, or at it
+/// (`lambda_min` 0). There `G` and `B` diverge, with either sign (2D N = 64
+/// alpha 5/2: seed 11 change 65's lower end, LU, `G = +2.1e4`, `B = +5.8e3`;
+/// seed 2 change 55's, pseudo-inverse, `G = +2.5e4`), and a pseudo-inverse
+/// that drops soft modes is no modulus at all: the replay leaves those moduli
+/// out of `DeltaG`, fits and means (issue 18 item 5).
+#[must_use]
+pub fn usable_moduli(m: &msg::Moduli) -> bool {
+    m.solver != msg::Solver::DenseEigen as i32 && m.solver != msg::Solver::SparseLu as i32
 }

@@ -317,6 +317,18 @@ fn changes_table(members: &[&ArchiveInput<'_>]) -> Table {
         rows.iter().map(|c| c.interval_truncated).collect(),
     );
     t.f64("delta_g", rows.iter().map(|c| c.delta_g).collect());
+    t.f64(
+        "delta_g_lower_end",
+        rows.iter().map(|c| c.delta_g_lower_end).collect(),
+    );
+    t.bool(
+        "delta_g_at_pressure_max",
+        rows.iter().map(|c| c.delta_g_at_pressure_max).collect(),
+    );
+    t.bool(
+        "lower_past_pressure_max",
+        rows.iter().map(|c| c.lower_past_pressure_max).collect(),
+    );
     t.i32(
         "excess_before",
         rows.iter().map(|c| c.excess_before).collect(),

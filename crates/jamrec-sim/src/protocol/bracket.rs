@@ -330,6 +330,39 @@ fn emit_change<const D: usize>(
     let (total, nonaffine) = displacements(&a.state.packing, &b.state.packing);
     let lower_moduli = ctx.moduli(&a.state, la);
     let upper_moduli = ctx.moduli(&b.state, lb);
+    // Past the lower family's pressure maximum (B < 0 at the lower end, on
+    // the way to a fold): that family's state at the maximum, where a
+    // pressure-controlled protocol leaves it and G is finite.
+    let pmax = if ctx.params.protocol.mode == ProtocolMode::Newton {
+        let p = &ctx.params;
+        super::pressure_max::pressure_maximum(
+            &a.state,
+            lower_moduli.bulk,
+            &mut ctx.field,
+            &p.newton,
+            &p.moduli,
+        )
+    } else {
+        None
+    };
+    let (pmax_state, pmax_moduli, pmax_factorizations, pmax_trials) = match pmax {
+        Some(m) => {
+            let moduli = super::encode::moduli(
+                &m.state,
+                &m.moduli,
+                None,
+                la,
+                ctx.params.protocol.numeric_dgamma,
+            );
+            (
+                Some(ctx.state_message(&m.state, la)),
+                Some(moduli),
+                m.factorizations,
+                m.trials,
+            )
+        }
+        None => (None, None, 0, 0),
+    };
     let change = msg::ContactChange {
         change_index: index,
         from_state_index: from,
@@ -358,6 +391,10 @@ fn emit_change<const D: usize>(
         refine_steps,
         pressure_star: a.state.pressure(),
         phi_rel_width: (b.state.phi() - a.state.phi()) / a.state.phi(),
+        lower_pressure_max: pmax_state,
+        lower_pressure_max_moduli: pmax_moduli,
+        pressure_max_factorizations: pmax_factorizations,
+        pressure_max_trials: pmax_trials,
     };
     ctx.emit(change)
 }

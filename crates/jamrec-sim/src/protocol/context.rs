@@ -71,7 +71,8 @@ impl Counters {
             }
             Message::State(s) if unconverged(s) => self.unconverged_states += 1,
             Message::Change(c) => {
-                self.unconverged_states += [&c.lower, &c.upper]
+                self.factorizations += u64::from(c.pressure_max_factorizations);
+                self.unconverged_states += [&c.lower, &c.upper, &c.lower_pressure_max]
                     .into_iter()
                     .flatten()
                     .filter(|s| unconverged(s))

@@ -9,6 +9,7 @@ mod error;
 mod header;
 mod locate;
 mod params;
+mod pressure_max;
 mod refine;
 mod resume;
 mod run;

@@ -376,7 +376,15 @@ pub fn refine_in_phi<const D: usize>(
             trial.factorizations = r.factorizations + u32::from(fresh);
             trial.force_evaluations = r.force_evals;
             trial.newton = Some(r.status);
-            let on_a = r.status == NewtonStatus::Converged && ctx.bracket_network(&trial) == net_a;
+            // On a's side only if it is a stable state of a's family: Newton
+            // converges on saddles too, and past a fold the family of `a`
+            // continues as its unstable branch (a Newton state there has a
+            // pinned Hessian that is not positive definite, and its moduli
+            // diverge with the opposite sign). Such a trial lies above the
+            // event, as a failed one does (issue 18 item 5).
+            let same = r.status == NewtonStatus::Converged && ctx.bracket_network(&trial) == net_a;
+            let on_a = same && check_stable(ctx, &mut trial);
+            let past_fold = same && !on_a;
             // Newton converged from a's predictor on another network: a
             // state continuous with a, a point change if it is stable
             // (checked: Newton's convergence test does not factor the state
@@ -400,7 +408,7 @@ pub fn refine_in_phi<const D: usize>(
                 fold_tried = false;
             } else {
                 phi_hi = phi;
-                hi_failed = r.status != NewtonStatus::Converged;
+                hi_failed = r.status != NewtonStatus::Converged || past_fold;
                 gallop = None;
                 // A point change's upper end if nothing closer to a turns
                 // up; an unstable state is relaxed in full below, and the

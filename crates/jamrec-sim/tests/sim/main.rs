@@ -7,6 +7,7 @@ mod common;
 mod derivatives;
 mod moduli;
 mod newton;
+mod pressure_max;
 mod protocol;
 mod rattlers;
 mod reference;
