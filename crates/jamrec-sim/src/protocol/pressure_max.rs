@@ -113,7 +113,8 @@ pub fn pressure_maximum<const D: usize>(
     newton: &NewtonParams,
     moduli: &ModuliParams,
 ) -> Option<PressureMaximum<D>> {
-    if !(bulk < 0.0) || lower.obs.backbone.is_empty() {
+    // A NaN bulk modulus is not a negative one.
+    if bulk.is_nan() || bulk >= 0.0 || lower.obs.backbone.is_empty() {
         return None;
     }
     let phi0 = lower.phi();
