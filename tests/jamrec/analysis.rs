@@ -344,3 +344,61 @@ fn changes_after_the_first_of_an_interval_keep_their_kind() {
         "{continuous} {later_in_interval} {jumps}"
     );
 }
+
+/// The protocol's mechanical cause of each change (format 1.3) against the
+/// replay's own judgements, on real trajectories (2D N = 32 alpha 2 seeds 1
+/// and 2, alpha 5/2 seed 4; default protocol): a collapse is exactly a change
+/// whose upper end is unjammed and a re-jamming one whose lower end is; a
+/// continuation is never a jump by the replay's continuity rule; a fold has
+/// its lower end past its family's pressure maximum (B < 0); every change of
+/// a Newton run has a cause.
+#[test]
+fn recorded_mechanical_causes_agree_with_the_replays_evidence() {
+    let mut jumps = 0;
+    for (alpha, seed) in [(2.0, 1u64), (2.0, 2), (2.5, 4)] {
+        let params = RunParams::new(2, 32, alpha, seed);
+        let mut sink = MemorySink::new();
+        run_trajectory::<2>(&params, &mut sink).expect("run");
+        let msgs = sink.into_messages();
+        let header = msgs
+            .iter()
+            .find_map(|m| match m {
+                Message::Header(h) => Some(h.clone()),
+                _ => None,
+            })
+            .expect("header");
+        for c in msgs.iter().filter_map(|m| match m {
+            Message::Change(c) => Some(c),
+            _ => None,
+        }) {
+            let k = classify(c, &header);
+            let unjammed = |s: &Option<msg::PackingState>| {
+                s.as_ref()
+                    .is_none_or(|s| s.pressure == 0.0 || s.contact_i.is_empty())
+            };
+            let what = format!("alpha {alpha} seed {seed} change {}", c.change_index);
+            assert_ne!(k.cause, "unspecified", "{what}");
+            assert_eq!(
+                k.cause == "rejamming",
+                unjammed(&c.lower),
+                "{what}: {}",
+                k.cause
+            );
+            assert_eq!(
+                k.cause == "collapse",
+                !unjammed(&c.lower) && unjammed(&c.upper),
+                "{what}: {}",
+                k.cause
+            );
+            if k.cause == "continuous" {
+                assert_ne!(k.kind, ChangeKind::Jump, "{what}");
+            }
+            if k.cause == "fold" {
+                let b = c.lower_moduli.as_ref().expect("moduli").bulk;
+                assert!(b < 0.0, "{what}: B = {b}");
+            }
+            jumps += usize::from(k.kind == ChangeKind::Jump);
+        }
+    }
+    assert!(jumps >= 5, "{jumps} jumps: the test needs some");
+}

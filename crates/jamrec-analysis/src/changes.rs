@@ -273,6 +273,12 @@ pub struct ClassifiedChange {
     pub delta_g_lower_end: f64,
     /// `delta_g` was taken from the lower family's pressure maximum.
     pub delta_g_at_pressure_max: bool,
+    /// The protocol's mechanical cause (format 1.3, Newton protocol):
+    /// `continuous`, `fold`, `unstable_successor`, `collapse`, `rejamming`,
+    /// `relaxed` (FIRE went past the event with no mechanism seen), or
+    /// `unspecified` (the reference protocol, older files). Printed
+    /// beside the kind, which the replay judges on its own.
+    pub cause: &'static str,
     /// The lower end's bulk modulus `B` is negative: it lies between its
     /// family's pressure maximum and a fold (a marginal state, kept out of
     /// fits and means by the replay's statistics that say so).
@@ -539,10 +545,25 @@ pub fn classify(c: &msg::ContactChange, header: &msg::RunHeader) -> ClassifiedCh
         delta_g_lower_end,
         delta_g_at_pressure_max: at_max,
         lower_past_pressure_max: past_max,
+        cause: cause_name(c.cause),
         excess_before,
         excess_after,
         interval_truncated: c.interval_truncated,
         bracket_step_cap: c.bracket_step_cap,
+    }
+}
+
+/// The name of a recorded mechanical cause.
+#[must_use]
+pub fn cause_name(cause: i32) -> &'static str {
+    match msg::ChangeCause::try_from(cause) {
+        Ok(msg::ChangeCause::Continuous) => "continuous",
+        Ok(msg::ChangeCause::Fold) => "fold",
+        Ok(msg::ChangeCause::UnstableSuccessor) => "unstable_successor",
+        Ok(msg::ChangeCause::Collapse) => "collapse",
+        Ok(msg::ChangeCause::Rejamming) => "rejamming",
+        Ok(msg::ChangeCause::Relaxed) => "relaxed",
+        _ => "unspecified",
     }
 }
 

@@ -383,7 +383,7 @@ fn table(which: TableKind, runs: &[Loaded]) -> String {
                 );
                 let _ = writeln!(
                     o,
-                    "{:>4} {:>10} {:>12} {:>4} {:>4} {:>10} {:>9} {:>9} {:>7} {:>12} {:>7} {:>13}",
+                    "{:>4} {:>10} {:>12} {:>4} {:>4} {:>10} {:>9} {:>9} {:>7} {:>12} {:>7} {:>13} {:>18}",
                     "#",
                     "kind",
                     "P*",
@@ -395,13 +395,14 @@ fn table(which: TableKind, runs: &[Loaded]) -> String {
                     "slope",
                     "DeltaG",
                     "Nc-Nc0",
-                    "protocol"
+                    "protocol",
+                    "cause"
                 );
                 for c in &r.analysis.changes {
                     let kind = c.kind.name();
                     let _ = writeln!(
                         o,
-                        "{:>4} {:>10} {:>12} {:>4} {:>4} {:>10} {:>9} {:>9} {:>7} {:>12} {:>7} {:>13}",
+                        "{:>4} {:>10} {:>12} {:>4} {:>4} {:>10} {:>9} {:>9} {:>7} {:>12} {:>7} {:>13} {:>18}",
                         c.change_index,
                         kind,
                         fmt(c.pressure_lower),
@@ -413,7 +414,8 @@ fn table(which: TableKind, runs: &[Loaded]) -> String {
                         fixed(c.slope, 2),
                         fmt(c.delta_g),
                         c.excess_after,
-                        c.protocol_label.name()
+                        c.protocol_label.name(),
+                        c.cause
                     );
                 }
             }

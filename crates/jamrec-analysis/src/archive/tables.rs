@@ -329,6 +329,7 @@ fn changes_table(members: &[&ArchiveInput<'_>]) -> Table {
         "lower_past_pressure_max",
         rows.iter().map(|c| c.lower_past_pressure_max).collect(),
     );
+    t.str("cause", rows.iter().map(|c| c.cause.to_string()).collect());
     t.i32(
         "excess_before",
         rows.iter().map(|c| c.excess_before).collect(),

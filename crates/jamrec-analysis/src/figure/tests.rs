@@ -94,6 +94,7 @@ fn run(a: f64, n_iso: usize, n_extra: usize) -> RunAnalysis {
             delta_g_lower_end: 0.01,
             delta_g_at_pressure_max: false,
             lower_past_pressure_max: false,
+            cause: "continuous",
             excess_before: 0,
             interval_truncated: false,
             bracket_step_cap: false,

@@ -21,7 +21,9 @@ use std::time::Instant;
 use super::compress::{SearchOutcome, TargetSearch, predicted_dphi, reach_target, secant};
 use super::context::Context;
 use super::encode::{StateLabel, displacements, flat, max_norm, max_norm_backbone};
-use super::refine::{Event, Refinement, bisect_in_phi, classify_event, escape, refine_in_phi};
+use super::refine::{
+    Cause, Event, Refinement, bisect_in_phi, classify_event, escape, refine_in_phi,
+};
 use super::state::LabeledState;
 use super::{ProtocolError, ProtocolMode};
 use crate::msg;
@@ -81,7 +83,7 @@ pub fn bracket_interval<const D: usize>(
             (cut, refined)
         } else if newton {
             let mut cut = Cut::new(start.clone(), hi.clone());
-            let refined = refine_in_phi(ctx, &mut cut.a, &mut cut.b, *change_index as u32)?;
+            let mut refined = refine_in_phi(ctx, &mut cut.a, &mut cut.b, *change_index as u32)?;
             // Ping-pong: the change found undoes the last one at the same phi
             // (a contact opened and the family without it closes the gap at
             // once, or the reverse). Neither family continues past this phi:
@@ -94,7 +96,7 @@ pub fn bracket_interval<const D: usize>(
             if undoes_last {
                 let before = last.as_ref().map(|l| l.0.clone()).unwrap_or_default();
                 cut = Cut::new(start.clone(), hi.clone());
-                let (upper, steps) = escape(
+                let (upper, steps, pushed) = escape(
                     ctx,
                     &start,
                     hi,
@@ -105,7 +107,13 @@ pub fn bracket_interval<const D: usize>(
                 cut.steps = steps;
                 if let Some(u) = upper {
                     cut.b = u;
+                    refined.escaped = true;
                 }
+                refined.escape_tries += steps;
+                // Neither family continues past this phi (escape starts
+                // unpushed here: `pushed` is false).
+                debug_assert!(!pushed);
+                refined.cause = Cause::UnstableSuccessor;
                 cut.ended_on_jump = true;
                 record_cut(&mut cut);
             }
@@ -143,6 +151,29 @@ pub fn bracket_interval<const D: usize>(
                 Event::Other => msg::ChangeEvent::Rearrangement,
             }
         };
+        // The mechanical cause: from the ends when one is unjammed, else as
+        // the refinement met it (not judged by the reference's bisection).
+        let cause = if ctx.bracket_network(&a.state).is_empty() {
+            Cause::Rejamming
+        } else if ctx.bracket_network(&b.state).is_empty() {
+            Cause::Collapse
+        } else {
+            refined.cause
+        };
+        let mechanics = Mechanics {
+            cause: match cause {
+                Cause::Unspecified => msg::ChangeCause::Unspecified,
+                Cause::Continuous => msg::ChangeCause::Continuous,
+                Cause::Fold => msg::ChangeCause::Fold,
+                Cause::UnstableSuccessor => msg::ChangeCause::UnstableSuccessor,
+                Cause::Collapse => msg::ChangeCause::Collapse,
+                Cause::Rejamming => msg::ChangeCause::Rejamming,
+                Cause::Relaxed => msg::ChangeCause::Relaxed,
+            },
+            escaped: refined.escaped,
+            restarts: refined.restarts,
+            escape_tries: refined.escape_tries,
+        };
         found += 1;
         let truncated = found >= u64::from(ctx.params.protocol.max_changes_per_interval)
             && ctx.bracket_network(&b.state) != goal;
@@ -157,6 +188,7 @@ pub fn bracket_interval<const D: usize>(
             (cut.hist_w, cut.hist_d, cut.hist_phi),
             (step_cap, truncated),
             (event, refined.steps),
+            mechanics,
         )?;
         *change_index += 1;
         last = Some((net_a, b.state.phi()));
@@ -164,6 +196,14 @@ pub fn bracket_interval<const D: usize>(
     }
     ctx.counters.bracket_time += t0.elapsed();
     Ok(found)
+}
+
+/// How a change came about mechanically (format 1.3).
+struct Mechanics {
+    cause: msg::ChangeCause,
+    escaped: bool,
+    restarts: u32,
+    escape_tries: u32,
 }
 
 /// A bracket `[a, b]` of one change and how it was narrowed.
@@ -298,6 +338,7 @@ fn emit_change<const D: usize>(
     history: (Vec<f64>, Vec<f64>, Vec<f64>),
     (bracket_step_cap, interval_truncated): (bool, bool),
     (event, refine_steps): (msg::ChangeEvent, u32),
+    mut mechanics: Mechanics,
 ) -> Result<(), ProtocolError> {
     let label = |x: &LabeledState<D>| StateLabel {
         state_index: from,
@@ -330,6 +371,17 @@ fn emit_change<const D: usize>(
     let (total, nonaffine) = displacements(&a.state.packing, &b.state.packing);
     let lower_moduli = ctx.moduli(&a.state, la);
     let upper_moduli = ctx.moduli(&b.state, lb);
+    // A lower end past its family's pressure maximum (B < 0 on a stable
+    // state, Cholesky) is on the way to a fold: the fold is the cause of
+    // anything but a continuation, a collapse or a re-jamming.
+    if matches!(
+        mechanics.cause,
+        msg::ChangeCause::UnstableSuccessor | msg::ChangeCause::Relaxed
+    ) && lower_moduli.bulk < 0.0
+        && lower_moduli.solver == msg::Solver::SparseCholesky as i32
+    {
+        mechanics.cause = msg::ChangeCause::Fold;
+    }
     // Past the lower family's pressure maximum (B < 0 at the lower end, on
     // the way to a fold): that family's state at the maximum, where a
     // pressure-controlled protocol leaves it and G is finite.
@@ -395,6 +447,10 @@ fn emit_change<const D: usize>(
         lower_pressure_max_moduli: pmax_moduli,
         pressure_max_factorizations: pmax_factorizations,
         pressure_max_trials: pmax_trials,
+        cause: mechanics.cause as i32,
+        escaped: mechanics.escaped,
+        restarts: mechanics.restarts,
+        escape_tries: mechanics.escape_tries,
     };
     ctx.emit(change)
 }

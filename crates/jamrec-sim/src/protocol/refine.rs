@@ -89,6 +89,34 @@ pub fn classify_event(a: &[(u32, u32)], b: &[(u32, u32)]) -> Event {
     }
 }
 
+/// The mechanical cause of a change, as the refinement met it (format 1.3).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Cause {
+    /// Not judged (the reference protocol's bisection in P).
+    #[default]
+    Unspecified,
+    /// None: Newton continued the family onto the new network from the
+    /// lower end's predictor, and the state there is stable (a point or
+    /// degenerate change; the replay judges continuity on its own).
+    Continuous,
+    /// A fold of the lower end's family: the lower end lies past the
+    /// family's pressure maximum (`B < 0`, judged where the change is
+    /// emitted, from its moduli).
+    Fold,
+    /// The network after the event cannot hold the packing: a state on it
+    /// was Newton-converged but not stable, Newton met a Hessian that is not
+    /// positive definite or a pressing rattler there, or FIRE and Newton
+    /// stopped on a saddle past the event.
+    UnstableSuccessor,
+    /// FIRE relaxed the packing past the event and Newton saw no mechanism
+    /// (it stopped on a network change, a stall or its step cap).
+    Relaxed,
+    /// The upper end is unjammed.
+    Collapse,
+    /// The lower end is unjammed.
+    Rejamming,
+}
+
 /// How a refinement went.
 #[derive(Clone, Debug, Default)]
 pub struct Refinement {
@@ -107,6 +135,13 @@ pub struct Refinement {
     pub event: Option<Event>,
     /// The upper end was found by stepping past a fold ([`escape`]).
     pub escaped: bool,
+    /// The mechanical cause of the change.
+    pub cause: Cause,
+    /// Times the search went on above a FIRE state that kept the lower
+    /// network.
+    pub restarts: u32,
+    /// Relaxations [`escape`] ran.
+    pub escape_tries: u32,
 }
 
 /// Smallest relative step in phi past an instability at which FIRE decides
@@ -123,8 +158,9 @@ pub const REFINE_MAX_RESTARTS: u32 = 2;
 /// the state reached has a network that `left` accepts. With `fold` (the
 /// instability is a fold of `from`'s family: Newton found no state on it
 /// above) each start is pushed along `from`'s soft mode, if it has one
-/// ([`crate::elastic::fold_push`]). Returns the state (if any) and the
-/// trials run; each is emitted as a compression step.
+/// ([`crate::elastic::fold_push`]). Returns the state (if any), the
+/// trials run (each is emitted as a compression step) and whether the starts
+/// were pushed along a fold's soft mode.
 pub fn escape<const D: usize>(
     ctx: &mut Context<'_, D>,
     from: &LabeledState<D>,
@@ -132,7 +168,7 @@ pub fn escape<const D: usize>(
     target_index: u32,
     left: &dyn Fn(&crate::energy::ContactNetwork) -> bool,
     fold: bool,
-) -> Result<(Option<LabeledState<D>>, u32), ProtocolError> {
+) -> Result<(Option<LabeledState<D>>, u32, bool), ProtocolError> {
     let phi0 = from.state.phi();
     let mut step = ESCAPE_FIRST_STEP;
     let mut trials = 0;
@@ -166,11 +202,11 @@ pub fn escape<const D: usize>(
                 target: hi.target,
                 step: clock,
             };
-            return Ok((Some(upper), trials));
+            return Ok((Some(upper), trials, push.is_some()));
         }
         step *= 10.0;
     }
-    Ok((None, trials))
+    Ok((None, trials, push.is_some()))
 }
 
 /// The start of a relaxation at `phi` past the event above `from`: `from`
@@ -272,6 +308,10 @@ pub fn refine_in_phi<const D: usize>(
     // network): the family of `a` ends below it, a fold if `a`'s soft mode
     // is the tangent's direction.
     let mut hi_failed = false;
+    // The upper end came from Newton's continuation onto the new network;
+    // the trial at `phi_hi` showed the successor unstable; a relaxation past
+    // the event stopped on a saddle.
+    let (mut continued, mut successor_unstable, mut saddle) = (false, false, false);
     loop {
         while phi_hi - a.state.phi() > ulps * a.state.phi() {
             if out.steps >= REFINE_MAX_STEPS {
@@ -409,6 +449,11 @@ pub fn refine_in_phi<const D: usize>(
             } else {
                 phi_hi = phi;
                 hi_failed = r.status != NewtonStatus::Converged || past_fold;
+                successor_unstable = (r.status == NewtonStatus::Converged && !same && !point)
+                    || matches!(
+                        r.status,
+                        NewtonStatus::NotPositiveDefinite | NewtonStatus::RattlerPressing
+                    );
                 gallop = None;
                 // A point change's upper end if nothing closer to a turns
                 // up; an unstable state is relaxed in full below, and the
@@ -423,6 +468,7 @@ pub fn refine_in_phi<const D: usize>(
         }
         if let Some(u) = upper.take().filter(|_| !out.capped) {
             *b = u;
+            continued = true;
             break;
         }
         // The state just past the event: relaxed in full from a's state,
@@ -465,9 +511,10 @@ pub fn refine_in_phi<const D: usize>(
                 softening = None;
                 fold_tried = false;
                 if restarts >= REFINE_MAX_RESTARTS {
-                    let (upper, steps) =
+                    let (upper, steps, _) =
                         escape(ctx, a, b, target_index, &|net| *net != net_a, hi_failed)?;
                     out.steps += steps;
+                    out.escape_tries += steps;
                     if let Some(u) = upper {
                         *b = u;
                         out.escaped = true;
@@ -495,9 +542,11 @@ pub fn refine_in_phi<const D: usize>(
                     // FIRE, then Newton, stopped on the saddle just past the
                     // event (a contact opened and the backbone lost the
                     // stability it gave): step past it until FIRE leaves.
-                    let (upper, steps) =
+                    saddle = true;
+                    let (upper, steps, _) =
                         escape(ctx, a, b, target_index, &|net| *net != net_a, hi_failed)?;
                     out.steps += steps;
+                    out.escape_tries += steps;
                     *b = match upper {
                         Some(u) => {
                             out.escaped = true;
@@ -511,7 +560,18 @@ pub fn refine_in_phi<const D: usize>(
         break;
     }
     record(&mut out, a, b);
-    out.event = Some(classify_event(&net_a, &ctx.bracket_network(&b.state)));
+    let net_b = ctx.bracket_network(&b.state);
+    out.event = Some(classify_event(&net_a, &net_b));
+    out.restarts = restarts;
+    out.cause = if net_b.is_empty() {
+        Cause::Collapse
+    } else if continued {
+        Cause::Continuous
+    } else if successor_unstable || saddle {
+        Cause::UnstableSuccessor
+    } else {
+        Cause::Relaxed
+    };
     Ok(out)
 }
 
