@@ -108,3 +108,107 @@ def test_one_state_and_bad_input(run):
     p = sh(JAMREC, "export", d / "junk.mcap", "--out", d / "junk.xyz", cwd=d, check=False)
     assert p.returncode in (2, 3) and len(p.stderr.strip().splitlines()) == 1
     assert not (d / "junk.xyz").exists()
+
+
+def read_lammps_data(path):
+    """A LAMMPS data file (atom_style sphere) parsed here, independently of
+    the exporter: header counts, box and tilt, the harmonic/cut pair
+    coefficients from its comments, and the Atoms section."""
+    lines = path.read_text().splitlines()
+    out = {"coeff": {}}
+    atoms = []
+    section = None
+    for line in lines[1:]:
+        text = line.strip()
+        if text.startswith("#   pair_coeff"):
+            _, _, i, j, k, rc = text.split()
+            out["coeff"][(int(i), int(j))] = (float(k), float(rc))
+            continue
+        if not text or text.startswith("#"):
+            continue
+        if text.startswith("Atoms"):
+            section = "atoms"
+            continue
+        f = text.split()
+        if section == "atoms":
+            atoms.append(f)
+        elif f[-1] == "atoms":
+            out["n"] = int(f[0])
+        elif f[-2:] == ["atom", "types"]:
+            out["types"] = int(f[0])
+        elif f[-2:] == ["xlo", "xhi"]:
+            out["x"] = (float(f[0]), float(f[1]))
+        elif f[-2:] == ["ylo", "yhi"]:
+            out["y"] = (float(f[0]), float(f[1]))
+        elif f[-2:] == ["zlo", "zhi"]:
+            out["z"] = (float(f[0]), float(f[1]))
+        elif f[-3:] == ["xy", "xz", "yz"]:
+            out["tilt"] = tuple(float(x) for x in f[:3])
+    a = np.array(atoms, dtype=float)
+    out["id"], out["type"] = a[:, 0].astype(int), a[:, 1].astype(int)
+    out["diameter"], out["density"] = a[:, 2], a[:, 3]
+    out["box"] = out.pop("x")
+    out["x"], out["image"] = a[:, 4:7], a[:, 7:10].astype(int)
+    return out
+
+
+def test_lammps_data_reproduces_the_state_and_its_energy(run):
+    """`jamrec export --format lammps`: one state; unwrapped with its image
+    flags it gives the recorded positions; the masses are 1; and the pair
+    style in its comment (harmonic/cut, K = 1 / (2 sigma^2), r_c = sigma)
+    evaluated here over all pairs of the file's atoms gives the energy the
+    protocol recorded for that state."""
+    d, states, _, _ = run
+    s = states[3]
+    k = s.get("state_index", 0)
+    out = d / "state.data"
+    sh(JAMREC, "export", d / f"{RUN_ID}.mcap", "--format", "lammps", "--state", k, "--out", out, cwd=d)
+    text = out.read_text()
+    assert f"state {k} " in text.splitlines()[0]
+    lmp = read_lammps_data(out)
+    n, dim, L = len(s["diameters"]), s["dim"], s["box_len"]
+    gamma = s.get("strain", 0.0)
+    assert lmp["n"] == n and lmp["types"] == 2 and list(lmp["id"]) == list(range(1, n + 1))
+    assert lmp["tilt"][0] == pytest.approx((gamma - round(gamma)) * L, abs=1e-15)
+    diam = np.array(s["diameters"])
+    assert np.array_equal(lmp["diameter"], diam)
+    small = diam.min()
+    assert list(lmp["type"]) == [2 if x > small else 1 for x in diam]
+    area = np.pi * diam**2 / 4 if dim == 2 else np.pi * diam**3 / 6
+    assert np.allclose(lmp["density"] * area, 1.0, rtol=1e-15)
+    # Unwrap: x = x_w + ix a + iy b + iz c, a = (L,0,0), b = (gamma_r L, L, 0).
+    g = lmp["tilt"][0] / L
+    ix, iy, iz = lmp["image"].T
+    x = lmp["x"].copy()
+    x[:, 0] += ix * L + iy * g * L
+    x[:, 1] += iy * L
+    x[:, 2] += iz * L
+    pos = np.array(s["positions"], dtype=float).reshape(n, dim)
+    assert np.allclose(x[:, :dim], pos, rtol=0, atol=4 * np.finfo(float).eps * L)
+    # Wrapped into the cell.
+    w = lmp["x"]
+    assert np.all(w[:, 1] >= 0) and np.all(w[:, 1] < L)
+    # The energy of the pair style in the comment, over all pairs.
+    energy = 0.0
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx = w[i, :dim] - w[j, :dim]
+            ny = np.round(dx[1] / L)
+            dx[1] -= ny * L
+            dx[0] -= ny * g * L
+            dx[0] -= np.round(dx[0] / L) * L
+            if dim == 3:
+                dx[2] -= np.round(dx[2] / L) * L
+            r = np.linalg.norm(dx)
+            K, rc = lmp["coeff"][tuple(sorted((int(lmp["type"][i]), int(lmp["type"][j]))))]
+            if r < rc:
+                energy += K * (rc - r) ** 2
+    assert energy == pytest.approx(s["energy"], rel=1e-9)
+    # A data file holds one state: --all is refused with one line, exit 2.
+    p = sh(JAMREC, "export", d / f"{RUN_ID}.mcap", "--format", "lammps", "--all", "--out", d / "all.data",
+           cwd=d, check=False)
+    assert p.returncode == 2 and "one state" in p.stderr and not (d / "all.data").exists()
+    # By default the last ladder state.
+    sh(JAMREC, "export", d / f"{RUN_ID}.mcap", "--format", "lammps", "--out", d / "last.data", cwd=d)
+    last = states[-1].get("state_index", 0)
+    assert f"state {last} " in (d / "last.data").read_text().splitlines()[0]

@@ -1,6 +1,6 @@
-//! `jamrec export RUN.mcap --format extxyz --out F [--state K | --all]`:
+//! `jamrec export RUN.mcap --format extxyz|lammps --out F [--state K | --all]`:
 //! ladder states of a recording as extended XYZ frames, for ASE, OVITO and
-//! VMD.
+//! VMD, or one state as a LAMMPS data file ([`lammps_data`]).
 //!
 //! Each frame holds:
 //! - `Lattice`: the Lees-Edwards box as a sheared cell, `a = (L, 0, 0)`,
@@ -43,6 +43,9 @@ use crate::Failure;
 pub enum Format {
     /// Extended XYZ (ASE, OVITO, VMD): one frame per ladder state.
     Extxyz,
+    /// LAMMPS data file (`read_data`, `atom_style sphere`): one ladder state
+    /// (`--state K`; the last one by default).
+    Lammps,
 }
 
 /// Flags of `jamrec export`.
@@ -57,7 +60,8 @@ pub struct ExportArgs {
     /// Output file
     #[arg(long)]
     out: PathBuf,
-    /// Export only ladder state K (its state_index) [default: every ladder state]
+    /// Export only ladder state K (its state_index) [default: every ladder
+    /// state for extxyz, the last one for lammps]
     #[arg(long, conflicts_with = "all")]
     state: Option<u64>,
     /// Export every ladder state (the default)
@@ -97,6 +101,11 @@ pub fn run(args: ExportArgs) -> Result<(), Failure> {
         )));
     }
     let frames = frames(&rec.messages);
+    if args.format == Format::Lammps && args.all {
+        return Err(Failure::input(anyhow::anyhow!(
+            "a LAMMPS data file holds one state: use --state K (default: the last ladder state)"
+        )));
+    }
     let chosen: Vec<&Frame<'_>> = match args.state {
         Some(k) => {
             let f = frames
@@ -114,6 +123,7 @@ pub fn run(args: ExportArgs) -> Result<(), Failure> {
                 })?;
             vec![f]
         }
+        None if args.format == Format::Lammps => frames.last().into_iter().collect(),
         None => frames.iter().collect(),
     };
     if chosen.is_empty() {
@@ -124,16 +134,28 @@ pub fn run(args: ExportArgs) -> Result<(), Failure> {
     }
     let mut text = String::new();
     for f in &chosen {
-        extxyz_frame(&mut text, header, f).map_err(Failure::input)?;
+        match args.format {
+            Format::Extxyz => extxyz_frame(&mut text, header, f),
+            Format::Lammps => lammps_data(&mut text, header, f),
+        }
+        .map_err(Failure::input)?;
     }
     write_atomically(&args.out, text.as_bytes()).map_err(Failure::run)?;
-    crate::print_out(&format!(
-        "{}: {} frame{} ({} particles each)\n",
-        args.out.display(),
-        chosen.len(),
-        if chosen.len() == 1 { "" } else { "s" },
-        header.n
-    ))
+    crate::print_out(&match args.format {
+        Format::Extxyz => format!(
+            "{}: {} frame{} ({} particles each)\n",
+            args.out.display(),
+            chosen.len(),
+            if chosen.len() == 1 { "" } else { "s" },
+            header.n
+        ),
+        Format::Lammps => format!(
+            "{}: state {} ({} particles)\n",
+            args.out.display(),
+            chosen[0].state.state_index,
+            header.n
+        ),
+    })
 }
 
 /// The ladder states in order, each with its moduli and displacement field.
@@ -269,6 +291,136 @@ fn extxyz_frame(o: &mut String, h: &msg::RunHeader, f: &Frame<'_>) -> anyhow::Re
             r(u(0)),
             r(u(1)),
             r(u(2)),
+        );
+    }
+    Ok(())
+}
+
+/// Appends a LAMMPS data file of one state (`atom_style sphere`, `units
+/// lj`): the box as a triclinic cell with tilt `xy = gamma L` (the strain
+/// reduced to [-1/2, 1/2), which describes the same periodic system and
+/// keeps LAMMPS's tilt limit), positions wrapped into the cell with image
+/// flags (`x = x_wrapped + ix a + iy b + iz c` gives back the recorded
+/// coordinate), type 1 small and 2 large, a density that makes every mass 1
+/// (per area in 2D, as LAMMPS reads it there), and a comment with the state's
+/// observables and the pair style that reproduces jamrec's potential.
+fn lammps_data(o: &mut String, h: &msg::RunHeader, f: &Frame<'_>) -> anyhow::Result<()> {
+    let s = f.state;
+    let d = s.dim as usize;
+    let n = s.diameters.len();
+    anyhow::ensure!(
+        (d == 2 || d == 3) && s.positions.len() == n * d,
+        "state {} has {} coordinates for {n} particles in {d}D",
+        s.state_index,
+        s.positions.len()
+    );
+    let l = s.box_len;
+    let gamma = s.strain - s.strain.round();
+    let small = s.diameters.iter().copied().fold(f64::INFINITY, f64::min);
+    let large = s.diameters.iter().copied().fold(0.0, f64::max);
+    let g = f.moduli.map_or(f64::NAN, |m| m.g);
+    let b = f.moduli.map_or(f64::NAN, |m| m.bulk);
+    let _ = writeln!(
+        o,
+        "LAMMPS data file from jamrec: run {} state {} (P = {}, phi = {}, G = {}, B = {}, N_c - N_c^0 = {}, strain = {}, alpha = {}; lengths in sigma_s, energies in eps)",
+        h.run_id,
+        s.state_index,
+        r(s.pressure),
+        r(s.phi),
+        r(g),
+        r(b),
+        s.excess_contacts,
+        r(s.strain),
+        r(h.alpha),
+    );
+    let _ = writeln!(o);
+    let _ = writeln!(o, "{n} atoms");
+    let _ = writeln!(o, "2 atom types");
+    let _ = writeln!(o);
+    let _ = writeln!(o, "0 {} xlo xhi", r(l));
+    let _ = writeln!(o, "0 {} ylo yhi", r(l));
+    if d == 3 {
+        let _ = writeln!(o, "0 {} zlo zhi", r(l));
+    } else {
+        let _ = writeln!(o, "-0.5 0.5 zlo zhi");
+    }
+    let _ = writeln!(o, "{} 0 0 xy xz yz", r(gamma * l));
+    let _ = writeln!(o);
+    // The pair style, as comments (a data file holds no pair style).
+    let sig = |a: f64, b: f64| 0.5 * (a + b);
+    let pairs = [
+        (1, 1, sig(small, small)),
+        (1, 2, sig(small, large)),
+        (2, 2, sig(large, large)),
+    ];
+    let _ = writeln!(
+        o,
+        "# jamrec's pair energy is U = (eps/alpha) (1 - r/sigma_ij)^alpha for r < sigma_ij."
+    );
+    if h.alpha == 2.0 {
+        let _ = writeln!(
+            o,
+            "# For alpha = 2 it is LAMMPS's harmonic/cut, E = K (r_c - r)^2, with K = eps / (2 sigma_ij^2) and r_c = sigma_ij:"
+        );
+        let _ = writeln!(o, "#   pair_style harmonic/cut");
+        for (i, j, sg) in pairs {
+            let _ = writeln!(
+                o,
+                "#   pair_coeff {i} {j} {} {}",
+                r(1.0 / (2.0 * sg * sg)),
+                r(sg)
+            );
+        }
+    } else {
+        let _ = writeln!(
+            o,
+            "# For alpha = {} LAMMPS has no such style: tabulate it (pair_style table linear N) with",
+            r(h.alpha)
+        );
+        let _ = writeln!(
+            o,
+            "# E(r) = (1/alpha) (1 - r/s)^alpha and F(r) = (1 - r/s)^(alpha-1) / s up to r = s, for s ="
+        );
+        for (i, j, sg) in pairs {
+            let _ = writeln!(o, "#   types {i} {j}: s = {}", r(sg));
+        }
+    }
+    let _ = writeln!(
+        o,
+        "# mass 1 per particle (density below), atom_style sphere, units lj"
+    );
+    let _ = writeln!(o);
+    let _ = writeln!(o, "Atoms # sphere");
+    let _ = writeln!(o);
+    for i in 0..n {
+        let x = |a: usize| if a < d { s.positions[i * d + a] } else { 0.0 };
+        // Reduced coordinates in the cell a = (L,0,0), b = (gamma L, L, 0),
+        // c = (0,0,L): s_y = y/L, s_x = (x - gamma y)/L.
+        let iy = (x(1) / l).floor();
+        let ix = ((x(0) - gamma * x(1)) / l).floor();
+        let iz = if d == 3 { (x(2) / l).floor() } else { 0.0 };
+        let wx = x(0) - ix * l - iy * gamma * l;
+        let wy = x(1) - iy * l;
+        let wz = x(2) - iz * l;
+        let dia = s.diameters[i];
+        let density = if d == 3 {
+            6.0 / (std::f64::consts::PI * dia.powi(3))
+        } else {
+            4.0 / (std::f64::consts::PI * dia * dia)
+        };
+        let _ = writeln!(
+            o,
+            "{} {} {} {} {} {} {} {} {} {}",
+            i + 1,
+            if dia > small { 2 } else { 1 },
+            r(dia),
+            r(density),
+            r(wx),
+            r(wy),
+            r(wz),
+            ix as i64,
+            iy as i64,
+            iz as i64,
         );
     }
     Ok(())
