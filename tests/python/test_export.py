@@ -212,3 +212,33 @@ def test_lammps_data_reproduces_the_state_and_its_energy(run):
     sh(JAMREC, "export", d / f"{RUN_ID}.mcap", "--format", "lammps", "--out", d / "last.data", cwd=d)
     last = states[-1].get("state_index", 0)
     assert f"state {last} " in (d / "last.data").read_text().splitlines()[0]
+
+
+def test_jamrec_moduli_reads_its_exports_back(run):
+    """`jamrec moduli` on an exported extxyz frame and LAMMPS data file gives
+    the moduli the protocol recorded for that state: bit for bit from extxyz
+    (positions written with 17 digits), to 1e-9 from LAMMPS (positions
+    wrapped into the cell and unwrapped by the image flags); a file that
+    gives no alpha is refused with one line unless --alpha is passed."""
+    d, states, moduli, _ = run
+    for s in states[1::2]:
+        k = s.get("state_index", 0)
+        want = moduli[k]
+        for fmt, name in [("extxyz", f"m{k}.xyz"), ("lammps", f"m{k}.data")]:
+            sh(JAMREC, "export", d / f"{RUN_ID}.mcap", "--format", fmt, "--state", k, "--out", d / name,
+               "--force", cwd=d)
+            got = json.loads(sh(JAMREC, "moduli", d / name, "--no-numeric", "--json", cwd=d).stdout)
+            if fmt == "extxyz":
+                assert (got["g"], got["bulk"], got["pressure"]) == (want["g"], want["bulk"], s["pressure"])
+            else:
+                assert got["g"] == pytest.approx(want["g"], rel=1e-9, abs=1e-12)
+                assert got["bulk"] == pytest.approx(want["bulk"], rel=1e-9)
+                assert got["pressure"] == pytest.approx(s["pressure"], rel=1e-9)
+            assert got["n_contacts"] == s["n_contacts"]
+    # No alpha in the file: exit 2 naming --alpha; with it, it reads.
+    text = (d / name).read_text().splitlines()
+    text[0] = "LAMMPS data file written elsewhere"
+    (d / "noalpha.data").write_text("\n".join(text) + "\n")
+    p = sh(JAMREC, "moduli", d / "noalpha.data", "--no-numeric", cwd=d, check=False)
+    assert p.returncode == 2 and "--alpha" in p.stderr and len(p.stderr.strip().splitlines()) == 1
+    sh(JAMREC, "moduli", d / "noalpha.data", "--no-numeric", "--alpha", "2", cwd=d)

@@ -16,6 +16,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+mod foreign;
+
 use crate::space::{Packing, SimBox, Vector};
 
 /// One packing as stored in a packing file.
@@ -56,6 +58,17 @@ pub enum PackingFileError {
         path: PathBuf,
         /// The underlying error (carries line and column).
         source: serde_json::Error,
+    },
+    /// An extended XYZ or LAMMPS data file that is not a packing jamrec can
+    /// read ([`load_any`]).
+    #[error("{format} file {} cannot be read as a packing: {reason}", path.display())]
+    Foreign {
+        /// The file.
+        path: PathBuf,
+        /// `extxyz` or `lammps`.
+        format: &'static str,
+        /// What is wrong.
+        reason: String,
     },
     /// The file parses but describes no valid packing ([`PackingFile::validate`]).
     #[error("packing file {} is invalid: {reason}", path.display())]
@@ -140,6 +153,49 @@ pub enum InvalidPacking {
         /// The largest diameter.
         largest: f64,
     },
+}
+
+/// Reads, parses and validates a packing file of any format `jamrec
+/// moduli` reads, told by the extension: `.xyz` / `.extxyz` extended XYZ,
+/// `.data` / `.lmp` / `.lammps` a LAMMPS data file (`atom_style sphere`),
+/// anything else the JSON packing file ([`foreign`]). `alpha`, when given,
+/// replaces the file's.
+///
+/// # Errors
+/// As [`load`], and [`PackingFileError::Foreign`] for an extended XYZ or
+/// LAMMPS file that cannot be read as a packing.
+pub fn load_any(path: &Path, alpha: Option<f64>) -> Result<PackingFile, PackingFileError> {
+    let Some(kind) = foreign::kind_of(path) else {
+        let mut file = load(path)?;
+        if let Some(a) = alpha {
+            file.alpha = a;
+            file.validate()
+                .map_err(|reason| PackingFileError::Invalid {
+                    path: path.into(),
+                    reason,
+                })?;
+        }
+        return Ok(file);
+    };
+    let text = std::fs::read_to_string(path).map_err(|source| PackingFileError::Io {
+        path: path.into(),
+        source,
+    })?;
+    let read = match kind {
+        "extxyz" => foreign::extxyz(&text, alpha),
+        _ => foreign::lammps(&text, alpha),
+    };
+    let file = read.map_err(|reason| PackingFileError::Foreign {
+        path: path.into(),
+        format: kind,
+        reason,
+    })?;
+    file.validate()
+        .map_err(|reason| PackingFileError::Invalid {
+            path: path.into(),
+            reason,
+        })?;
+    Ok(file)
 }
 
 /// Reads, parses and validates a packing file.

@@ -1,4 +1,4 @@
-//! `jamrec moduli PACKING.json`.
+//! `jamrec moduli PACKING.json|.xyz|.data`.
 
 use std::path::PathBuf;
 
@@ -12,9 +12,17 @@ use crate::Failure;
 /// Flags of `jamrec moduli`.
 #[derive(Debug, Args)]
 pub struct ModuliArgs {
-    /// Packing file: {"dim", "alpha", "box_length", "strain" (optional),
-    /// "diameters": [...], "positions": [[x, y(, z)], ...]} in sigma_s units
+    /// Packing file: JSON {"dim", "alpha", "box_length", "strain"
+    /// (optional), "diameters": [...], "positions": [[x, y(, z)], ...]} in
+    /// sigma_s units; or extended XYZ (.xyz, .extxyz: Lattice, pos, diameter
+    /// or radius; the first frame) or a LAMMPS data file (.data, .lmp,
+    /// .lammps: atom_style sphere, image flags unwrapped), as `jamrec
+    /// export` writes them
     packing: PathBuf,
+    /// Exponent alpha of the pair potential [default: the file's; needed for
+    /// an extxyz or LAMMPS file that does not say]
+    #[arg(long)]
+    alpha: Option<f64>,
     /// Print JSON instead of the human report
     #[arg(long)]
     json: bool,
@@ -27,7 +35,7 @@ pub struct ModuliArgs {
 }
 
 pub fn run(args: ModuliArgs) -> Result<(), Failure> {
-    let file = packing_file::load(&args.packing).map_err(Failure::input)?;
+    let file = packing_file::load_any(&args.packing, args.alpha).map_err(Failure::input)?;
     let dgamma = args.dgamma.unwrap_or(1e-6);
     if !(dgamma.is_finite() && dgamma > 0.0) {
         return Err(Failure::input(anyhow::anyhow!(
