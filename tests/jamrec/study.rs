@@ -305,3 +305,62 @@ fn a_manifest_that_cannot_be_written_fails_the_study_and_keeps_the_recordings() 
         "the recording is kept"
     );
 }
+
+#[test]
+fn plan_and_verify_print_json_that_says_what_their_tables_say() {
+    let d = jamrec::scratch::tempdir().expect("tempdir");
+    std::fs::write(d.path().join("study.toml"), STUDY).expect("write");
+    // Nothing run yet: the plan's groups and totals.
+    let o = study(d.path(), &["--plan", "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let plan: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
+    let groups = plan["groups"].as_array().expect("groups");
+    assert_eq!(groups.len(), 2);
+    assert_eq!(plan["trajectories"], 6);
+    let left: f64 = groups
+        .iter()
+        .map(|g| g["core_hours_left"].as_f64().expect("hours"))
+        .sum();
+    assert!((left - plan["core_hours_left"].as_f64().expect("total")).abs() < 1e-12);
+    for g in groups {
+        assert_eq!(
+            (g["trajectories"].as_u64(), g["done"].as_u64()),
+            (Some(3), Some(0))
+        );
+        assert_eq!(g["source"], "model");
+    }
+    let table = String::from_utf8_lossy(&study(d.path(), &["--plan"]).stdout).to_string();
+    assert!(
+        table.contains(&format!(
+            "total: 6 trajectories, {:.2} core-hours left",
+            left
+        )),
+        "{table}"
+    );
+    // Verify: every trajectory missing, then one damaged recording.
+    let o = study(d.path(), &["--verify", "--json"]);
+    assert!(o.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
+    assert_eq!(
+        (v["trajectories"].as_u64(), v["complete"].as_u64()),
+        (Some(6), Some(0))
+    );
+    assert_eq!(v["missing"].as_array().expect("missing").len(), 6);
+    let first = v["missing"][0].as_str().expect("run id").to_string();
+    std::fs::create_dir_all(d.path().join("runs")).expect("dir");
+    std::fs::write(d.path().join("runs").join(format!("{first}.mcap")), b"junk").expect("write");
+    let o = study(d.path(), &["--verify", "--json"]);
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
+    assert_eq!(v["damaged"][0]["run_id"], first.as_str());
+    assert_eq!(v["missing"].as_array().expect("missing").len(), 5);
+    // --json alone: exit 2, one line.
+    let o = study(d.path(), &["--json"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--plan or --verify"));
+}

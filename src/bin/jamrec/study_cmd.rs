@@ -38,6 +38,9 @@ pub struct StudyArgs {
     /// Read every recording of the study and report missing, partial and damaged ones
     #[arg(long)]
     verify: bool,
+    /// With --plan or --verify: print one JSON object instead of the table
+    #[arg(long)]
+    json: bool,
     /// No progress display
     #[arg(long, short)]
     quiet: bool,
@@ -142,7 +145,30 @@ fn model_secs(p: &RunParams) -> f64 {
 /// those done.
 type PlanGroups = BTreeMap<(usize, usize, i64), (usize, usize, f64, Vec<f64>)>;
 
-fn plan(jobs: &[Job], shard: Option<Shard>) -> String {
+/// One row of the plan: a (d, N, alpha) group.
+#[derive(serde::Serialize)]
+struct PlanRow {
+    dim: usize,
+    n: usize,
+    alpha: f64,
+    trajectories: usize,
+    done: usize,
+    seconds_per_trajectory: f64,
+    source: &'static str,
+    core_hours_left: f64,
+}
+
+/// The plan as rows and totals (`--plan --json` prints it as is).
+#[derive(serde::Serialize)]
+struct Plan {
+    groups: Vec<PlanRow>,
+    trajectories: usize,
+    core_hours_left: f64,
+    /// `[index, count, trajectories in it]` when sharded.
+    shard: Option<[usize; 3]>,
+}
+
+fn plan(jobs: &[Job], shard: Option<Shard>) -> Plan {
     let mut groups = PlanGroups::new();
     for j in jobs {
         let key = (
@@ -163,9 +189,7 @@ fn plan(jobs: &[Job], shard: Option<Shard>) -> String {
         }
         e.2 = model_secs(&j.params);
     }
-    let mut o = String::from(
-        "| d | N | alpha | trajectories | done | est. s per trajectory | source | est. core-hours left |\n|---|---|---|---|---|---|---|---|\n",
-    );
+    let mut rows = Vec::new();
     let mut total = 0.0;
     for ((d, n, am), (count, done, model, measured)) in &groups {
         let (per, src) = if measured.is_empty() {
@@ -178,23 +202,55 @@ fn plan(jobs: &[Job], shard: Option<Shard>) -> String {
         };
         let left = (count - done) as f64 * per / 3600.0;
         total += left;
+        rows.push(PlanRow {
+            dim: *d,
+            n: *n,
+            alpha: *am as f64 / 1000.0,
+            trajectories: *count,
+            done: *done,
+            seconds_per_trajectory: per,
+            source: src,
+            core_hours_left: left,
+        });
+    }
+    Plan {
+        groups: rows,
+        trajectories: jobs.len(),
+        core_hours_left: total,
+        shard: shard.map(|s| {
+            [
+                s.index,
+                s.count,
+                jobs.iter().filter(|j| s.contains(j.order)).count(),
+            ]
+        }),
+    }
+}
+
+/// The plan as the table `--plan` prints.
+fn plan_table(p: &Plan) -> String {
+    let mut o = String::from(
+        "| d | N | alpha | trajectories | done | est. s per trajectory | source | est. core-hours left |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in &p.groups {
         o.push_str(&format!(
-            "| {d} | {n} | {} | {count} | {done} | {per:.0} | {src} | {left:.2} |\n",
-            *am as f64 / 1000.0
+            "| {} | {} | {} | {} | {} | {:.0} | {} | {:.2} |\n",
+            r.dim,
+            r.n,
+            r.alpha,
+            r.trajectories,
+            r.done,
+            r.seconds_per_trajectory,
+            r.source,
+            r.core_hours_left
         ));
     }
     o.push_str(&format!(
         "total: {} trajectories, {:.2} core-hours left",
-        jobs.len(),
-        total
+        p.trajectories, p.core_hours_left
     ));
-    if let Some(s) = shard {
-        o.push_str(&format!(
-            "; shard {}/{} holds {}",
-            s.index,
-            s.count,
-            jobs.iter().filter(|j| s.contains(j.order)).count()
-        ));
+    if let Some([index, count, holds]) = p.shard {
+        o.push_str(&format!("; shard {index}/{count} holds {holds}"));
     }
     o.push('\n');
     o
@@ -268,23 +324,44 @@ pub fn run(args: StudyArgs) -> Result<(), Failure> {
     let (spec, out) = StudySpec::load(&args.study).map_err(Failure::input)?;
     let jobs = spec.jobs(&out).map_err(Failure::input)?;
     let shard = shard_from(&args)?;
+    if args.json && !(args.plan || args.verify) {
+        return Err(Failure::input(anyhow::anyhow!(
+            "--json goes with --plan or --verify (a study's runs report in their recordings)"
+        )));
+    }
     if args.plan {
-        return crate::print_out(&plan(&jobs, shard));
+        let p = plan(&jobs, shard);
+        if args.json {
+            let text = serde_json::to_string_pretty(&p).map_err(Failure::run)?;
+            return crate::print_out(&format!("{text}\n"));
+        }
+        return crate::print_out(&plan_table(&p));
     }
     if args.verify {
         let mut o = String::new();
         let mut bad = 0;
+        let (mut missing, mut partial, mut damaged) = (Vec::new(), Vec::new(), Vec::new());
         for j in &jobs {
             let s = status(j);
             if let Status::Damaged(why) = &s {
                 bad += 1;
                 o.push_str(&format!("damaged  {}: {why}\n", j.path.display()));
+                damaged.push(serde_json::json!({
+                    "run_id": j.params.run_id(),
+                    "path": j.path.display().to_string(),
+                    "why": why,
+                }));
             } else if s != Status::Done {
                 o.push_str(&format!(
                     "{:<8} {}\n",
                     format!("{s:?}").to_lowercase(),
                     j.params.run_id()
                 ));
+                if s == Status::Missing {
+                    missing.push(j.params.run_id());
+                } else {
+                    partial.push(j.params.run_id());
+                }
             }
         }
         let done = jobs.iter().filter(|j| status(j) == Status::Done).count();
@@ -292,6 +369,19 @@ pub fn run(args: StudyArgs) -> Result<(), Failure> {
             "{done} of {} trajectories complete, {bad} damaged\n",
             jobs.len()
         ));
+        if args.json {
+            let v = serde_json::json!({
+                "trajectories": jobs.len(),
+                "complete": done,
+                "missing": missing,
+                "partial": partial,
+                "damaged": damaged,
+            });
+            o = format!(
+                "{}\n",
+                serde_json::to_string_pretty(&v).map_err(Failure::run)?
+            );
+        }
         crate::print_out(&o)?;
         return if bad > 0 {
             Err(Failure::run(anyhow::anyhow!("{bad} damaged recordings")))
