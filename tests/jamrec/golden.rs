@@ -228,6 +228,18 @@ fn format_1_3_records_newton_outcomes_and_counts_them_at_the_end() {
     assert_eq!((f.major, f.minor), (1, 3));
 }
 
+/// The Lees-Edwards minimum image `x_i - x_j` of a recorded 2D state (the
+/// recordings' strain is 0 here, but keep it general).
+fn separation(s: &msg::PackingState, i: usize, j: usize) -> (f64, f64) {
+    let l = s.box_len;
+    let mut dy = s.positions[2 * i + 1] - s.positions[2 * j + 1];
+    let ny = (dy / l).round();
+    dy -= ny * l;
+    let mut dx = s.positions[2 * i] - s.positions[2 * j] - ny * s.strain * l;
+    dx -= (dx / l).round() * l;
+    (dx, dy)
+}
+
 /// The largest overlap `sigma_ij - r` of a recorded rattler with any other
 /// particle of a 2D state, in units of `eps_mach L`, by brute force over all
 /// pairs with the minimum image (0 without rattler contacts).
@@ -237,13 +249,7 @@ fn rattler_overlap(s: &msg::PackingState) -> f64 {
     for &k in &s.rattlers {
         let k = k as usize;
         for j in (0..n).filter(|&j| j != k) {
-            // Lees-Edwards minimum image (the recordings' strain is 0 here,
-            // but keep it general).
-            let mut dy = s.positions[2 * k + 1] - s.positions[2 * j + 1];
-            let ny = (dy / l).round();
-            dy -= ny * l;
-            let mut dx = s.positions[2 * k] - s.positions[2 * j] - ny * s.strain * l;
-            dx -= (dx / l).round() * l;
+            let (dx, dy) = separation(s, k, j);
             let sigma = 0.5 * (s.diameters[k] + s.diameters[j]);
             let r = dx.hypot(dy);
             if r < sigma {
@@ -260,7 +266,7 @@ fn rattler_overlap(s: &msg::PackingState) -> f64 {
 /// the potential `U = (1/alpha)(1 - r/sigma)^alpha`, over the recorded mean
 /// contact force.
 fn backbone_force_ratio(s: &msg::PackingState, alpha: f64) -> f64 {
-    let (l, n) = (s.box_len, s.diameters.len());
+    let n = s.diameters.len();
     let rattler = |k: usize| s.rattlers.binary_search(&(k as u32)).is_ok();
     let mut f = vec![[0.0f64; 2]; n];
     for i in 0..n {
@@ -268,11 +274,7 @@ fn backbone_force_ratio(s: &msg::PackingState, alpha: f64) -> f64 {
             if rattler(i) || rattler(j) {
                 continue;
             }
-            let mut dy = s.positions[2 * i + 1] - s.positions[2 * j + 1];
-            let ny = (dy / l).round();
-            dy -= ny * l;
-            let mut dx = s.positions[2 * i] - s.positions[2 * j] - ny * s.strain * l;
-            dx -= (dx / l).round() * l;
+            let (dx, dy) = separation(s, i, j);
             let sigma = 0.5 * (s.diameters[i] + s.diameters[j]);
             let r = dx.hypot(dy);
             if r < sigma {

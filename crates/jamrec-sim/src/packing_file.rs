@@ -169,11 +169,7 @@ pub fn load_any(path: &Path, alpha: Option<f64>) -> Result<PackingFile, PackingF
         let mut file = load(path)?;
         if let Some(a) = alpha {
             file.alpha = a;
-            file.validate()
-                .map_err(|reason| PackingFileError::Invalid {
-                    path: path.into(),
-                    reason,
-                })?;
+            return validated(file, path);
         }
         return Ok(file);
     };
@@ -190,6 +186,11 @@ pub fn load_any(path: &Path, alpha: Option<f64>) -> Result<PackingFile, PackingF
         format: kind,
         reason,
     })?;
+    validated(file, path)
+}
+
+/// `file` if it validates ([`PackingFile::validate`]), named by `path`.
+fn validated(file: PackingFile, path: &Path) -> Result<PackingFile, PackingFileError> {
     file.validate()
         .map_err(|reason| PackingFileError::Invalid {
             path: path.into(),
@@ -215,12 +216,7 @@ pub fn parse(text: &str, path: &Path) -> Result<PackingFile, PackingFileError> {
             path: path.into(),
             source,
         })?;
-    file.validate()
-        .map_err(|reason| PackingFileError::Invalid {
-            path: path.into(),
-            reason,
-        })?;
-    Ok(file)
+    validated(file, path)
 }
 
 impl PackingFile {

@@ -224,9 +224,9 @@ fn forces(s: &msg::PackingState, alpha: f64) -> anyhow::Result<Vec<f64>> {
     }
 }
 
-/// Appends one extended XYZ frame.
-fn extxyz_frame(o: &mut String, h: &msg::RunHeader, f: &Frame<'_>) -> anyhow::Result<()> {
-    let s = f.state;
+/// The dimension and particle count of a state, checked against its
+/// coordinates.
+fn shape(s: &msg::PackingState) -> anyhow::Result<(usize, usize)> {
     let d = s.dim as usize;
     let n = s.diameters.len();
     anyhow::ensure!(
@@ -235,6 +235,13 @@ fn extxyz_frame(o: &mut String, h: &msg::RunHeader, f: &Frame<'_>) -> anyhow::Re
         s.state_index,
         s.positions.len()
     );
+    Ok((d, n))
+}
+
+/// Appends one extended XYZ frame.
+fn extxyz_frame(o: &mut String, h: &msg::RunHeader, f: &Frame<'_>) -> anyhow::Result<()> {
+    let s = f.state;
+    let (d, n) = shape(s)?;
     let force = forces(s, h.alpha)?;
     let l = s.box_len;
     let small = s.diameters.iter().copied().fold(f64::INFINITY, f64::min);
@@ -306,14 +313,7 @@ fn extxyz_frame(o: &mut String, h: &msg::RunHeader, f: &Frame<'_>) -> anyhow::Re
 /// observables and the pair style that reproduces jamrec's potential.
 fn lammps_data(o: &mut String, h: &msg::RunHeader, f: &Frame<'_>) -> anyhow::Result<()> {
     let s = f.state;
-    let d = s.dim as usize;
-    let n = s.diameters.len();
-    anyhow::ensure!(
-        (d == 2 || d == 3) && s.positions.len() == n * d,
-        "state {} has {} coordinates for {n} particles in {d}D",
-        s.state_index,
-        s.positions.len()
-    );
+    let (d, n) = shape(s)?;
     let l = s.box_len;
     let gamma = s.strain - s.strain.round();
     let small = s.diameters.iter().copied().fold(f64::INFINITY, f64::min);
