@@ -283,6 +283,15 @@ pub struct ClassifiedChange {
     /// family's pressure maximum and a fold (a marginal state, kept out of
     /// fits and means by the replay's statistics that say so).
     pub lower_past_pressure_max: bool,
+    /// The fold test: `(phi* - phi) / phi` at the lower end, `phi*` where
+    /// `lambda_min^2`, linear in phi near a fold, extrapolates to zero from
+    /// the lower end and the recorded state at its family's pressure maximum
+    /// (NaN without that state or without a softening `lambda_min`).
+    pub fold_distance: f64,
+    /// The lower end is marginal by the fold test: the extrapolated `phi*`
+    /// lies within the change's bracket (at most `4 |Delta ln phi| + 16
+    /// eps` above the lower end).
+    pub lower_marginal: bool,
     /// `N_c - N_c^0` before the change.
     pub excess_before: i32,
     /// The protocol stopped bracketing its interval here
@@ -521,6 +530,7 @@ pub fn classify(c: &msg::ContactChange, header: &msg::RunHeader) -> ClassifiedCh
     } else {
         delta_g_lower_end
     };
+    let fold_distance = fold_distance(c.lower.as_ref(), c.lower_pressure_max.as_ref());
     ClassifiedChange {
         change_index: c.change_index,
         from_state: c.from_state_index,
@@ -545,12 +555,32 @@ pub fn classify(c: &msg::ContactChange, header: &msg::RunHeader) -> ClassifiedCh
         delta_g_lower_end,
         delta_g_at_pressure_max: at_max,
         lower_past_pressure_max: past_max,
+        fold_distance,
+        lower_marginal: fold_distance <= 4.0 * phi_width.abs() + 16.0 * f64::EPSILON,
         cause: cause_name(c.cause),
         excess_before,
         excess_after,
         interval_truncated: c.interval_truncated,
         bracket_step_cap: c.bracket_step_cap,
     }
+}
+
+/// The fold test (PHYSICS.md 9, issue 18 item 5): near a fold `lambda_min^2`
+/// is linear in phi, so from the lower end `a` and a state `b` of its family
+/// below it (the recorded pressure maximum), `phi* = phi_a + lambda_a^2
+/// (phi_a - phi_b) / (lambda_b^2 - lambda_a^2)`; returned as `(phi* - phi_a)
+/// / phi_a`. NaN when a state is missing or `lambda_min` does not soften
+/// towards the lower end.
+#[must_use]
+pub fn fold_distance(lower: Option<&msg::PackingState>, below: Option<&msg::PackingState>) -> f64 {
+    let (Some(a), Some(b)) = (lower, below) else {
+        return f64::NAN;
+    };
+    let (la, lb) = (a.lambda_min * a.lambda_min, b.lambda_min * b.lambda_min);
+    if !(a.lambda_min > 0.0 && b.lambda_min > a.lambda_min && a.phi > b.phi) {
+        return f64::NAN;
+    }
+    la * (a.phi - b.phi) / (lb - la) / a.phi
 }
 
 /// The name of a recorded mechanical cause.
@@ -622,6 +652,24 @@ mod tests {
             protocol: msg::Protocol::Newton as i32,
             ..Default::default()
         }
+    }
+
+    #[test]
+    fn the_fold_test_recovers_phi_star_from_a_square_root_softening() {
+        // lambda_min = c (phi* - phi)^(1/2): two states below phi* give phi*
+        // exactly (lambda^2 is linear in phi).
+        let (phi_star, c) = (0.85, 3.0);
+        let at = |phi: f64| msg::PackingState {
+            phi,
+            lambda_min: c * (phi_star - phi).sqrt(),
+            ..Default::default()
+        };
+        let (a, b) = (at(0.85 - 1e-9), at(0.85 - 1e-6));
+        let d = fold_distance(Some(&a), Some(&b));
+        assert!(((d * a.phi) / 1e-9 - 1.0).abs() < 1e-6, "{d}");
+        // No softening towards the lower end, or a missing state: no test.
+        assert!(fold_distance(Some(&b), Some(&a)).is_nan());
+        assert!(fold_distance(Some(&a), None).is_nan());
     }
 
     #[test]

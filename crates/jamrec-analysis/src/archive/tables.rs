@@ -329,6 +329,14 @@ fn changes_table(members: &[&ArchiveInput<'_>]) -> Table {
         "lower_past_pressure_max",
         rows.iter().map(|c| c.lower_past_pressure_max).collect(),
     );
+    t.f64(
+        "fold_distance",
+        rows.iter().map(|c| c.fold_distance).collect(),
+    );
+    t.bool(
+        "lower_marginal",
+        rows.iter().map(|c| c.lower_marginal).collect(),
+    );
     t.str("cause", rows.iter().map(|c| c.cause.to_string()).collect());
     t.i32(
         "excess_before",

@@ -95,6 +95,8 @@ fn run(a: f64, n_iso: usize, n_extra: usize) -> RunAnalysis {
             delta_g_at_pressure_max: false,
             lower_past_pressure_max: false,
             cause: "continuous",
+            fold_distance: f64::NAN,
+            lower_marginal: false,
             excess_before: 0,
             interval_truncated: false,
             bracket_step_cap: false,
