@@ -274,13 +274,19 @@ fn newton_protocol_resumes_from_every_state_to_the_same_messages() {
     // N = 32, alpha 2, seed 1: point changes and a rearrangement between
     // ladder states, each located in phi by Newton trials, so a resume
     // re-runs brackets and refinements.
+    resume_from_every_state(&newton_n32());
+}
+
+/// 2D N = 32, alpha 2, seed 1, Newton protocol, P from 1e-6 to 1e-3 at 2
+/// targets per decade, no timings.
+fn newton_n32() -> RunParams {
     let mut params = RunParams::new(2, 32, 2.0, 1);
     params.protocol.pressure_min = 1e-6;
     params.protocol.pressure_max = 1e-3;
     params.protocol.per_decade = 2;
     params.protocol.mode = jamrec::protocol::ProtocolMode::Newton;
     params.no_timings = true;
-    resume_from_every_state(&params);
+    params
 }
 
 #[test]
@@ -289,13 +295,8 @@ fn newton_after_fire_iteration_caps_finishes_states_counts_the_caps_and_resumes(
     // compression stop at the cap, and Newton is tried after it (issue 18).
     // The steps it finishes are NEWTON with the cap flagged, the run end
     // counts every cap, and a resumed run counts the same.
-    let mut params = RunParams::new(2, 32, 2.0, 1);
-    params.protocol.pressure_min = 1e-6;
-    params.protocol.pressure_max = 1e-3;
-    params.protocol.per_decade = 2;
-    params.protocol.mode = jamrec::protocol::ProtocolMode::Newton;
+    let mut params = newton_n32();
     params.fire.max_iterations = 400;
-    params.no_timings = true;
     let dir = jamrec::scratch::tempdir().expect("tempdir");
     let (_, live) = record(dir.path(), &params);
     let (mut caps, mut rescued) = (0u64, 0u64);

@@ -117,23 +117,9 @@ fn network<const D: usize>(obs: &Observables<D>) -> (Vec<(u32, u32)>, Vec<u32>) 
 /// Places every rattler at the centre of its cage, the backbone frozen
 /// ([`crate::minimize::place_rattlers`]). Returns whether anything moved.
 fn place<const D: usize>(packing: &mut Packing<D>, obs: &Observables<D>) -> bool {
-    let before: Vec<Vector<D>> = obs
-        .rattler
-        .iter()
-        .zip(&packing.positions)
-        .filter(|(r, _)| **r)
-        .map(|(_, x)| *x)
-        .collect();
-    if before.is_empty() {
-        return false;
-    }
-    crate::minimize::place_rattlers(packing, &obs.rattler);
-    obs.rattler
-        .iter()
-        .zip(&packing.positions)
-        .filter(|(r, _)| **r)
-        .zip(&before)
-        .any(|((_, x), b)| x != b)
+    // The first sweep moves every rattler that moves at all (the sweeps stop
+    // once one moves none).
+    crate::minimize::place_rattlers(packing, &obs.rattler).max_move > 0.0
 }
 
 /// Converged, unless a rattler still presses on a neighbour: an overlap

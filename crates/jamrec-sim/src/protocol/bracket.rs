@@ -96,7 +96,7 @@ pub fn bracket_interval<const D: usize>(
             if undoes_last {
                 let before = last.as_ref().map(|l| l.0.clone()).unwrap_or_default();
                 cut = Cut::new(start.clone(), hi.clone());
-                let (upper, steps, pushed) = escape(
+                let (upper, steps) = escape(
                     ctx,
                     &start,
                     hi,
@@ -110,9 +110,7 @@ pub fn bracket_interval<const D: usize>(
                     refined.escaped = true;
                 }
                 refined.escape_tries += steps;
-                // Neither family continues past this phi (escape starts
-                // unpushed here: `pushed` is false).
-                debug_assert!(!pushed);
+                // Neither family continues past this phi.
                 refined.cause = Cause::UnstableSuccessor;
                 cut.ended_on_jump = true;
                 record_cut(&mut cut);

@@ -54,24 +54,38 @@ pub struct PressureMaximum<const D: usize> {
     pub factorizations: u32,
 }
 
+/// The non-affine tangent of a start state, kept with the phi it belongs to:
+/// the regula falsi starts several trials from one bracket end.
+type TangentCache<const D: usize> = Option<(f64, Vec<crate::space::Vector<D>>)>;
+
 /// One state of the family of `from` at `phi`, with its moduli and the
 /// factorizations it took; `None` when Newton does not converge there or the
-/// network changes (the family has another event on the way).
+/// network changes (the family has another event on the way). `cache` holds
+/// `from`'s tangent once computed.
 fn family_state<const D: usize>(
     from: &RelaxedState<D>,
     phi: f64,
+    cache: &mut TangentCache<D>,
     field: &mut ForceField<D>,
-    newton: &NewtonParams,
-    moduli: &ModuliParams,
+    params: (&NewtonParams, &ModuliParams),
 ) -> (Option<(RelaxedState<D>, ModuliResult)>, u32) {
-    let bb = Backbone::new(&from.obs, from.packing.sim_box.volume());
-    let Ok(factor) = PinnedFactor::new(&bb) else {
-        return (None, 1);
-    };
-    let tangent = family_tangent(&from.packing, &bb, &factor);
-    let mut q = predictor(&from.packing, &tangent.nonaffine, phi);
+    let (newton, moduli) = params;
+    let mut count = 0;
+    if cache.as_ref().is_none_or(|(p, _)| *p != from.phi()) {
+        let bb = Backbone::new(&from.obs, from.packing.sim_box.volume());
+        count += 1;
+        let Ok(factor) = PinnedFactor::new(&bb) else {
+            return (None, count);
+        };
+        *cache = Some((
+            from.phi(),
+            family_tangent(&from.packing, &bb, &factor).nonaffine,
+        ));
+    }
+    let nonaffine = &cache.as_ref().expect("the tangent was just computed").1;
+    let mut q = predictor(&from.packing, nonaffine, phi);
     let mut r = newton_polish(&mut q, field, newton);
-    let mut count = 1 + r.factorizations;
+    count += r.factorizations;
     if r.status != NewtonStatus::Converged {
         // Within 1e-11 of a fold the tangent is as large as 1 / lambda_min
         // and its predictor overshoots: Newton from the affine step instead.
@@ -122,13 +136,14 @@ pub fn pressure_maximum<const D: usize>(
     // Down in phi until B > 0: (ln phi, B, state) of both bracket ends.
     let mut hi: (f64, f64, Option<(RelaxedState<D>, ModuliResult)>) = (phi0.ln(), bulk, None);
     let mut step = FIRST_STEP;
+    let mut cache: TangentCache<D> = None;
     let mut lo = loop {
         if trials >= MAX_TRIALS || step > 0.5 {
             return None;
         }
         let from = hi.2.as_ref().map_or(lower, |s| &s.0);
         let phi = phi0 * (1.0 - step);
-        let (s, n) = family_state(from, phi, field, newton, moduli);
+        let (s, n) = family_state(from, phi, &mut cache, field, (newton, moduli));
         trials += 1;
         factorizations += n;
         let (state, m) = s?;
@@ -150,7 +165,7 @@ pub fn pressure_maximum<const D: usize>(
         let x = (x0 * f1 - x1 * f0) / (f1 - f0);
         let x = if x > x0 && x < x1 { x } else { 0.5 * (x0 + x1) };
         let from = &lo.2.as_ref()?.0;
-        let (s, n) = family_state(from, x.exp(), field, newton, moduli);
+        let (s, n) = family_state(from, x.exp(), &mut cache, field, (newton, moduli));
         trials += 1;
         factorizations += n;
         let (state, m) = s?;

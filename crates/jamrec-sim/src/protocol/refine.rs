@@ -158,9 +158,8 @@ pub const REFINE_MAX_RESTARTS: u32 = 2;
 /// the state reached has a network that `left` accepts. With `fold` (the
 /// instability is a fold of `from`'s family: Newton found no state on it
 /// above) each start is pushed along `from`'s soft mode, if it has one
-/// ([`crate::elastic::fold_push`]). Returns the state (if any), the
-/// trials run (each is emitted as a compression step) and whether the starts
-/// were pushed along a fold's soft mode.
+/// ([`crate::elastic::fold_push`]). Returns the state (if any) and the
+/// trials run; each is emitted as a compression step.
 pub fn escape<const D: usize>(
     ctx: &mut Context<'_, D>,
     from: &LabeledState<D>,
@@ -168,7 +167,7 @@ pub fn escape<const D: usize>(
     target_index: u32,
     left: &dyn Fn(&crate::energy::ContactNetwork) -> bool,
     fold: bool,
-) -> Result<(Option<LabeledState<D>>, u32, bool), ProtocolError> {
+) -> Result<(Option<LabeledState<D>>, u32), ProtocolError> {
     let phi0 = from.state.phi();
     let mut step = ESCAPE_FIRST_STEP;
     let mut trials = 0;
@@ -202,11 +201,11 @@ pub fn escape<const D: usize>(
                 target: hi.target,
                 step: clock,
             };
-            return Ok((Some(upper), trials, push.is_some()));
+            return Ok((Some(upper), trials));
         }
         step *= 10.0;
     }
-    Ok((None, trials, push.is_some()))
+    Ok((None, trials))
 }
 
 /// The start of a relaxation at `phi` past the event above `from`: `from`
@@ -511,7 +510,7 @@ pub fn refine_in_phi<const D: usize>(
                 softening = None;
                 fold_tried = false;
                 if restarts >= REFINE_MAX_RESTARTS {
-                    let (upper, steps, _) =
+                    let (upper, steps) =
                         escape(ctx, a, b, target_index, &|net| *net != net_a, hi_failed)?;
                     out.steps += steps;
                     out.escape_tries += steps;
@@ -543,7 +542,7 @@ pub fn refine_in_phi<const D: usize>(
                     // event (a contact opened and the backbone lost the
                     // stability it gave): step past it until FIRE leaves.
                     saddle = true;
-                    let (upper, steps, _) =
+                    let (upper, steps) =
                         escape(ctx, a, b, target_index, &|net| *net != net_a, hi_failed)?;
                     out.steps += steps;
                     out.escape_tries += steps;
