@@ -44,6 +44,19 @@ impl<const D: usize> Backbone<D> {
         }
     }
 
+    /// A backbone of given contacts (a fixed network with its continued pair
+    /// terms: `crate::energy::network_contacts`) and rattler set.
+    #[must_use]
+    pub fn from_contacts(contacts: Vec<Contact<D>>, rattler: Vec<bool>, volume: f64) -> Self {
+        let stiffness = contacts.iter().map(pair_stiffness).collect();
+        Self {
+            contacts,
+            stiffness,
+            rattler,
+            volume,
+        }
+    }
+
     /// Number of particles (rattlers included).
     #[must_use]
     pub fn n_particles(&self) -> usize {

@@ -2,7 +2,7 @@
 //! net force on a backbone particle relative to the mean contact force
 //! `<|f_ij|>`, and the rounding floor of that ratio.
 
-use crate::energy::Observables;
+use crate::energy::{Contact, Observables};
 use crate::space::{Packing, Vector};
 
 /// How well a state is force balanced.
@@ -41,32 +41,47 @@ impl ForceBalance {
 /// force of all contacts.
 #[must_use]
 pub fn force_balance<const D: usize>(packing: &Packing<D>, obs: &Observables<D>) -> ForceBalance {
-    let mut forces = vec![Vector::<D>::zeros(); obs.rattler.len()];
-    for &k in &obs.backbone {
-        let c = &obs.contacts[k];
+    contact_balance(
+        obs.backbone.iter().map(|&k| &obs.contacts[k]),
+        &obs.rattler,
+        packing.sim_box.box_len,
+    )
+}
+
+/// The [`ForceBalance`] of the net forces that `contacts` alone exert, on
+/// the particles that are not `rattler`s, in a box of side `box_len`; pair
+/// forces are taken by magnitude (a stretched contact of a fixed network
+/// pulls: `crate::energy::PowerLaw::continued`).
+#[must_use]
+pub fn contact_balance<'c, const D: usize>(
+    contacts: impl Iterator<Item = &'c Contact<D>>,
+    rattler: &[bool],
+    box_len: f64,
+) -> ForceBalance {
+    let mut forces = vec![Vector::<D>::zeros(); rattler.len()];
+    let (mut sum, mut k_max, mut f_max, mut count) = (0.0, 0.0f64, 0.0f64, 0usize);
+    for c in contacts {
         let f = c.rij * (-c.terms.du / c.r);
         forces[c.i] += f;
         forces[c.j] -= f;
-    }
-    let (mut sum, mut k_max, mut f_max) = (0.0, 0.0f64, 0.0f64);
-    for &k in &obs.backbone {
-        let t = obs.contacts[k].terms;
-        sum += -t.du;
+        let t = c.terms;
+        sum += t.du.abs();
         k_max = k_max.max(t.d2u);
-        f_max = f_max.max(-t.du);
+        f_max = f_max.max(t.du.abs());
+        count += 1;
     }
-    if obs.backbone.is_empty() || sum <= 0.0 {
+    if count == 0 || sum <= 0.0 {
         return ForceBalance::default();
     }
-    let mean = sum / obs.backbone.len() as f64;
+    let mean = sum / count as f64;
     let worst = forces
         .iter()
-        .zip(&obs.rattler)
+        .zip(rattler)
         .filter(|(_, r)| !**r)
         .fold(0.0f64, |m, (f, _)| m.max(f.norm()));
     ForceBalance {
         max_force_ratio: worst / mean,
-        floor_ratio: f64::EPSILON * (packing.sim_box.box_len * k_max + f_max) / mean,
+        floor_ratio: f64::EPSILON * (box_len * k_max + f_max) / mean,
         mean_contact_force: mean,
     }
 }

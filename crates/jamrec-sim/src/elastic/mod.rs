@@ -9,6 +9,7 @@ mod analytic;
 mod backbone;
 mod balance;
 mod continuation;
+mod fixed;
 mod hessian;
 pub mod newton;
 mod numeric;
@@ -19,8 +20,9 @@ mod tangent;
 
 pub use analytic::{ModuliParams, ModuliResult, SolverKind, analytic_moduli};
 pub use backbone::{Backbone, pair_stiffness};
-pub use balance::{ForceBalance, force_balance};
+pub use balance::{ForceBalance, contact_balance, force_balance};
 pub use continuation::{follow_family, predictor, residual_displacement};
+pub use fixed::newton_fixed;
 pub use hessian::{HessianError, PinnedFactor, PinnedIndex, project_out_translations};
 pub use newton::{NewtonParams, NewtonReport, NewtonStatus, newton_polish};
 pub use numeric::{numeric_bulk_modulus, numeric_shear_modulus};

@@ -126,6 +126,28 @@ impl<'a, const D: usize> Context<'a, D> {
         r
     }
 
+    /// Newton's method on `packing` in place on the fixed `network` with the
+    /// continued energy ([`crate::elastic::newton_fixed`]), counted like
+    /// [`Self::newton`].
+    pub(super) fn newton_fixed(
+        &mut self,
+        packing: &mut Packing<D>,
+        network: &[(u32, u32)],
+        rattler: &[bool],
+    ) -> NewtonReport {
+        let r = crate::elastic::newton_fixed(
+            packing,
+            &mut self.field,
+            network,
+            rattler,
+            &self.params.newton,
+        );
+        self.counters.newton_steps += u64::from(r.steps);
+        self.counters.factorizations += u64::from(r.factorizations);
+        self.counters.force_evaluations += r.force_evals;
+        r
+    }
+
     fn count_fire(&mut self, r: &FireReport) {
         self.counters.fire_iterations += r.iterations;
         self.counters.force_evaluations += r.iterations + 1;

@@ -4,41 +4,47 @@
 //! between states `a` (network `N_a`) and `b` (another network) whose
 //! pressures are `bracket_rel_width` apart. This narrows `[phi_a, phi_b]`
 //! further, with a converged state at every trial, until the two states are
-//! at most [`REFINE_ULPS`] ulps of phi apart:
-//! - a trial at `phi` starts from `a`'s state compressed affinely to `phi`;
-//!   Newton's method on `N_a` converging there (same contacts, positive
-//!   definite Hessian) puts it on `a`'s side;
-//! - the trial `phi` is Newton's step on the event functions from the left:
-//!   the first gap to close or contact to open predicted linearly along the
-//!   family tangent of `a` (`crate::elastic::next_event`), [`AIM_ULPS`]
-//!   past the predicted root, and when that trial lands on another network,
-//!   before it by twice the prediction's estimated error, then 32 times that
-//!   ([`AIM_BELOW_TRIES`]; only aims inside the bracket); a bisection when
-//!   neither lies inside the bracket (the prediction is off by more than an
-//!   ulp, or none is predicted inside it: an instability, the Hessian
-//!   softens instead), or once per lower end the fold extrapolated from the
-//!   tangents of the last two (`1 / |u|^2` vanishes linearly at a fold);
-//! - a trial on `a`'s side (Newton converged on `N_a`) becomes `a`; any other
-//!   only lowers the upper bound, without a full relaxation;
-//! - once the bracket is a few ulps wide: if Newton converged at the upper
-//!   bound on another network and that state is stable (its pinned Hessian
-//!   is positive definite: a state continuous with `a`, a point change), it
-//!   is `b`; otherwise the state at the upper bound is relaxed in full (FIRE,
-//!   then Newton) and becomes `b` (if it still has `N_a`, the search goes on
-//!   above it; if it stopped on the saddle past the event, [`escape`] steps
-//!   on until FIRE leaves it). Past a fold (Newton found no state at the
-//!   upper bound, and `a`'s soft mode is its tangent's direction) every such
-//!   relaxation starts from `a`'s state pushed along the soft mode, the way
-//!   the family was moving ([`crate::elastic::fold_push`]). A contact that opens and takes the backbone's
-//!   stability with it is so one jump change from the state before the
-//!   opening to the relaxed state, not an opening onto a saddle followed by
-//!   an instability at the same phi;
-//! - after such a restart the trials gallop up from `a` (8 ulps, 16 times
-//!   more per trial) until one leaves `N_a`, then bisect; the gallop comes
-//!   before any predicted root (the event is then one the prediction does
-//!   not see, a rattler caged or a fold, and the root predicted is a later
-//!   event);
-//! - at most [`REFINE_MAX_STEPS`] Newton trials (reported if reached).
+//! at most [`REFINE_ULPS`] ulps of phi apart. Events are roots of event
+//! functions on `a`'s family, never the places where Newton gives up
+//! (issue 18 item 3):
+//! - a trial at `phi` starts from `a`'s state compressed along its family
+//!   tangent to `phi`, and Newton's method runs on `N_a` *with the continued
+//!   energy* ([`crate::elastic::newton_fixed`]: a stretched network contact
+//!   pulls, a pair outside `N_a` is unseen), so it converges on both sides
+//!   of the family's first contact event; the event function
+//!   ([`crate::energy::event_margin`]: the smallest of the network's
+//!   overlaps, the other backbone pairs' gaps and the rattlers' cage
+//!   functions) is positive before the event and negative past it;
+//! - a trial converged on `N_a`, with the physical network `N_a` and a
+//!   positive definite Hessian, becomes `a`; any other lowers the upper
+//!   bound. Once both ends carry an event-function value of opposite signs
+//!   the next trial is the Illinois step between them (no factorization for
+//!   the aim); before that, Newton's step on the event functions from the
+//!   left (the first gap to close or contact to open predicted linearly
+//!   along the tangent, `crate::elastic::next_event`, aimed [`AIM_ULPS`] past
+//!   the predicted root, then before it), the fold extrapolated from the
+//!   tangents of the last two lower ends, or a bisection;
+//! - the pairs whose event function lies inside its rounding band at the
+//!   start (the pair of the change just located, when `a` is its upper end)
+//!   are watched past their band only, and kept on `N_a`'s side while inside
+//!   it ([`crate::energy::settle_band_pairs`]): their sign is not resolved;
+//! - once the bracket is a few ulps wide and the upper bound is a state of
+//!   `a`'s family past its event, the new network's state is found from
+//!   there ([`successor`]): if it is stable the change is continuous (a
+//!   point or degenerate change, cause `Continuous`); if the pair came back
+//!   to `N_a`'s side the search goes on above it; if the new network cannot
+//!   hold the packing, the state at the upper bound is relaxed in full (FIRE,
+//!   then Newton) from `a` and the change is a jump with cause
+//!   `UnstableSuccessor` (if FIRE stops on the saddle past the event,
+//!   [`escape`] steps on until it leaves);
+//! - when Newton found no state of `a`'s family at the upper bound (it met a
+//!   Hessian that is not positive definite, or converged on the unstable
+//!   branch), the family ended below it: a fold (cause `Fold`). Every
+//!   relaxation past it starts from `a`'s state pushed along the soft mode,
+//!   the way the family was moving ([`crate::elastic::fold_push`]). If FIRE
+//!   finds `N_a` again there, the search goes on above it, the trials
+//!   galloping up from `a` (8 ulps, 16 times more per trial);
+//! - at most [`REFINE_MAX_STEPS`] trials (reported if reached).
 //!
 //! Every trial is emitted as a compression step (phase `Bracket`, outcome
 //! `Below` on `a`'s side, `Overshoot` on the other).
@@ -277,16 +283,31 @@ pub fn refine_in_phi<const D: usize>(
     target_index: u32,
 ) -> Result<Refinement, ProtocolError> {
     let net_a = ctx.bracket_network(&a.state);
+    let rattler_a = a.state.obs.rattler.clone();
+    // Pairs at the rounding level of their event at the start (the pair of
+    // the change just located, when `a` is its upper end): watched past
+    // their band only, and kept on N_a's side while inside it.
+    let band = crate::energy::band_pairs(&a.state.packing, &mut ctx.field, &rattler_a);
     let mut out = Refinement::default();
     record(&mut out, a, b);
+    // The event function at `a` and at `phi_hi` (when the trial there is
+    // a state of `a`'s family past its first event: Newton on `N_a` with the
+    // continued energy converged, off `N_a`), for the Illinois step, and
+    // the Illinois weights of the two ends with the side kept last.
+    let mut margin_a = Some(
+        crate::energy::event_margin(&a.state.packing, &mut ctx.field, &net_a, &rattler_a, &band)
+            .value,
+    );
+    let mut margin_hi: Option<f64> = None;
+    let (mut weight_a, mut weight_hi, mut kept_a, mut kept_hi) = (1.0f64, 1.0f64, 0u32, 0u32);
+    // That state of `a`'s family past the event, at `phi_hi`.
+    let mut past: Option<RelaxedState<D>> = None;
     let ulps = REFINE_ULPS * f64::EPSILON;
     // Upper bound in phi: Newton on `N_a` is known to fail there (or `b`).
     let mut phi_hi = b.state.phi();
     // The event predicted from `a` and a's tangent, recomputed when `a` moves
     // (one factorization, counted with the next trial).
     let mut tangent: Option<Option<crate::elastic::NextEvent<D>>> = None;
-    // The Newton trial at `phi_hi`, when it converged (on another network).
-    let mut upper: Option<LabeledState<D>> = None;
     let mut restarts = 0u32;
     // Predicted trials from the current `a` (past the root, then before it).
     let mut tries = 0u8;
@@ -345,11 +366,25 @@ pub fn refine_in_phi<const D: usize>(
             };
             let below = aside.max(2.0 * error);
             let mut aimed = None;
+            // Both ends carry a value of the event function of opposite
+            // signs: Illinois (regula falsi, the weight of an end kept twice
+            // halved), aimed at least `aside` inside the bracket. No
+            // factorization is needed for the aim; the event is located
+            // by the sign change of a smooth function on both sides, never
+            // by where Newton gives up.
+            if let (Some(fa), Some(fb)) = (margin_a, margin_hi)
+                && fa > 0.0
+                && fb <= 0.0
+                && w > 2.0 * aside
+            {
+                let d = w * (weight_a * fa) / (weight_a * fa - weight_hi * fb);
+                aimed = Some(d.clamp(aside, w - aside));
+            }
             // After a restart the event lies within ulps of `a` and is not
             // one the prediction sees (a rattler caged by three closing
             // gaps, or a fold): the predicted root is a later event, and
             // aiming at it would bisect down from there. Gallop first.
-            if let Some(k) = gallop {
+            if let Some(k) = gallop.filter(|_| aimed.is_none()) {
                 aimed = Some(8.0 * f64::EPSILON * pa * 16f64.powi(k)).filter(|d| *d < 0.5 * w);
                 gallop = aimed.map(|_| k + 1);
             }
@@ -395,21 +430,13 @@ pub fn refine_in_phi<const D: usize>(
                 }
             };
             ctx.counters.minimizations += 1;
-            let r = ctx.newton(&mut q, &mut (0, 0));
-            // A trial Newton could not finish lies above the event (or its
-            // predictor was too far): recorded as such, with the reason.
-            let status = if r.status == NewtonStatus::Converged {
-                crate::minimize::MinimizerStatus::Newton
-            } else {
-                crate::minimize::MinimizerStatus::NewtonFailed
-            };
-            let report = crate::minimize::FireReport {
-                status,
-                iterations: 0,
-                energy: 0.0,
-                mean_force_sq: 0.0,
-            };
-            let mut trial = RelaxedState::measure(q, report, &mut ctx.field);
+            // Newton on `N_a` with the continued energy: a state of a's
+            // family whichever side of its first contact event it lies;
+            // one it could not finish lies past a fold (or its predictor was
+            // too far): recorded as such, with the reason.
+            let r = ctx.newton_fixed(&mut q, &net_a, &rattler_a);
+            crate::energy::settle_band_pairs(&mut q, &net_a, &band);
+            let mut trial = RelaxedState::measure(q, newton_report(r.status), &mut ctx.field);
             trial.newton_steps = r.steps;
             // A fresh prediction's factorization counts with the trial.
             trial.factorizations = r.factorizations + u32::from(fresh);
@@ -421,17 +448,20 @@ pub fn refine_in_phi<const D: usize>(
             // pinned Hessian that is not positive definite, and its moduli
             // diverge with the opposite sign). Such a trial lies above the
             // event, as a failed one does (issue 18 item 5).
-            let same = r.status == NewtonStatus::Converged && ctx.bracket_network(&trial) == net_a;
+            let converged = r.status == NewtonStatus::Converged;
+            let margin = converged.then(|| {
+                crate::energy::event_margin(
+                    &trial.packing,
+                    &mut ctx.field,
+                    &net_a,
+                    &rattler_a,
+                    &band,
+                )
+                .value
+            });
+            let same = converged && ctx.bracket_network(&trial) == net_a;
             let on_a = same && check_stable(ctx, &mut trial);
             let past_fold = same && !on_a;
-            // Newton converged from a's predictor on another network: a
-            // state continuous with a, a point change if it is stable
-            // (checked: Newton's convergence test does not factor the state
-            // it ends on, and a contact that opens can leave the backbone
-            // unstable, the opened contact having held it; Newton then
-            // converges on the saddle at the opening).
-            let point =
-                r.status == NewtonStatus::Converged && !on_a && check_stable(ctx, &mut trial);
             let step = ctx.next_step();
             emit_trial(ctx, &trial, step, target_index, a.target, phi - pa, on_a)?;
             if on_a {
@@ -442,44 +472,92 @@ pub fn refine_in_phi<const D: usize>(
                 };
                 tangent = None;
                 tries = 0;
+                margin_a = margin;
+                kept_hi += 1;
+                kept_a = 0;
+                weight_a = 1.0;
+                if kept_hi >= 2 {
+                    weight_hi *= 0.5;
+                }
                 previous = root.zip(pair).map(|(d, p)| (pa + d, d, p));
                 softening = y.map(|y| (pa, y));
                 fold_tried = false;
             } else {
                 phi_hi = phi;
-                hi_failed = r.status != NewtonStatus::Converged || past_fold;
-                successor_unstable = (r.status == NewtonStatus::Converged && !same && !point)
-                    || matches!(
-                        r.status,
-                        NewtonStatus::NotPositiveDefinite | NewtonStatus::RattlerPressing
-                    );
+                // No state of a's family there: past a fold (on its unstable
+                // branch, or none at all).
+                hi_failed = !converged || past_fold;
                 gallop = None;
-                // A point change's upper end if nothing closer to a turns
-                // up; an unstable state is relaxed in full below, and the
-                // change is a jump.
-                upper = point.then_some(LabeledState {
-                    state: trial,
-                    target: b.target,
-                    step,
-                });
+                margin_hi = margin.filter(|m| *m <= 0.0 && !same);
+                kept_a += 1;
+                kept_hi = 0;
+                weight_hi = 1.0;
+                if kept_a >= 2 {
+                    weight_a *= 0.5;
+                }
+                // The family past its event: where the new network is tried
+                // from once the bracket is narrow.
+                past = (converged && !same).then_some(trial);
             }
             out.steps += 1;
         }
-        if let Some(u) = upper.take().filter(|_| !out.capped) {
-            *b = u;
-            continued = true;
-            break;
+        // The family past its event, a few ulps above it: Newton with the
+        // physical energy from there finds the new network's state, and if
+        // that is stable the change is continuous (a point change); if not
+        // (the network after the event cannot hold the packing), it is
+        // relaxed in full from there.
+        if let Some(p) = past.take().filter(|_| !out.capped) {
+            let dphi = phi_hi - a.state.phi();
+            out.steps += 1;
+            match successor(ctx, &p, &net_a, target_index, b.target, dphi)? {
+                Successor::Continuous(u) => {
+                    *b = u;
+                    continued = true;
+                    break;
+                }
+                Successor::Before(lower) if out.steps < REFINE_MAX_STEPS => {
+                    // Not resolved a few ulps past the root: go on above,
+                    // galloping up from the new lower end.
+                    *a = LabeledState {
+                        target: a.target,
+                        ..lower
+                    };
+                    tangent = None;
+                    tries = 0;
+                    previous = None;
+                    softening = None;
+                    fold_tried = false;
+                    margin_a = Some(
+                        crate::energy::event_margin(
+                            &a.state.packing,
+                            &mut ctx.field,
+                            &net_a,
+                            &rattler_a,
+                            &band,
+                        )
+                        .value,
+                    );
+                    margin_hi = None;
+                    (weight_a, weight_hi, kept_a, kept_hi) = (1.0, 1.0, 0, 0);
+                    phi_hi = b.state.phi();
+                    hi_failed = false;
+                    gallop = Some(0);
+                    continue;
+                }
+                _ => successor_unstable = true,
+            }
         }
-        // The state just past the event: relaxed in full from a's state,
-        // pushed along its soft mode past a fold.
+        // The state just past the event: relaxed in full from the family
+        // past it, or from a's state pushed along its soft mode past a fold.
         if phi_hi < b.state.phi() {
-            let push = if hi_failed {
+            let pushing = hi_failed && !successor_unstable;
+            let push = if pushing {
                 fold_push_of(ctx, &a.state)
             } else {
                 None
             };
             let mut trial = ctx.relax(start_past(&a.state, phi_hi, push.as_ref()), false)?;
-            trial.factorizations += u32::from(hi_failed);
+            trial.factorizations += u32::from(pushing);
             let step = ctx.next_step();
             let on_a = ctx.bracket_network(&trial) == net_a;
             let settled = on_a || out.capped || check_stable(ctx, &mut trial);
@@ -523,6 +601,9 @@ pub fn refine_in_phi<const D: usize>(
                 restarts += 1;
                 phi_hi = b.state.phi();
                 hi_failed = false;
+                margin_a = None;
+                margin_hi = None;
+                (weight_a, weight_hi, kept_a, kept_hi) = (1.0, 1.0, 0, 0);
                 gallop = Some(0);
                 continue;
             }
@@ -568,6 +649,10 @@ pub fn refine_in_phi<const D: usize>(
         Cause::Continuous
     } else if successor_unstable || saddle {
         Cause::UnstableSuccessor
+    } else if hi_failed {
+        // No state of a's family a few ulps above it: the family ended
+        // there, a fold (the only generic end of a smooth family).
+        Cause::Fold
     } else {
         Cause::Relaxed
     };
@@ -628,6 +713,94 @@ pub fn bisect_in_phi<const D: usize>(
         }
     }
     Ok((steps, false))
+}
+
+/// The state of the network that `a`'s family reached past its event,
+/// from `past` (the family continued on `N_a` a few ulps past the event's
+/// root): `past` itself when it is balanced with the physical energy on
+/// another network (the event's pair at the rounding level: its force is
+/// below the floor), else Newton on `past`'s network with the continued
+/// energy (a contact at the rounding level cannot flicker out of it on the
+/// way). `Some` when that state is on another network than `net_a` and
+/// stable (a continuous change); `None` when the new network cannot hold
+/// the packing. Each state tried is emitted as a trial; returns the trials.
+fn successor<const D: usize>(
+    ctx: &mut Context<'_, D>,
+    past: &RelaxedState<D>,
+    net_a: &crate::energy::ContactNetwork,
+    target_index: u32,
+    target: f64,
+    dphi: f64,
+) -> Result<Successor<D>, ProtocolError> {
+    let mut trial = if super::encode::is_converged(past) && ctx.bracket_network(past) != *net_a {
+        // A step without a minimization still counts as one (every step
+        // message does, also in a resumed run's tally).
+        ctx.counters.minimizations += 1;
+        let mut t = past.clone();
+        (t.newton_steps, t.factorizations, t.force_evaluations) = (0, 0, 0);
+        t
+    } else {
+        let mut q = past.packing.clone();
+        let net_past = ctx.bracket_network(past);
+        ctx.counters.minimizations += 1;
+        let r = ctx.newton_fixed(&mut q, &net_past, &past.obs.rattler);
+        let mut t = RelaxedState::measure(q, newton_report(r.status), &mut ctx.field);
+        t.newton_steps = r.steps;
+        t.factorizations = r.factorizations;
+        t.force_evaluations = r.force_evals;
+        t.newton = Some(r.status);
+        t
+    };
+    let other = ctx.bracket_network(&trial) != *net_a;
+    let stable = check_stable(ctx, &mut trial);
+    let step = ctx.next_step();
+    emit_trial(
+        ctx,
+        &trial,
+        step,
+        target_index,
+        target,
+        dphi,
+        !other && stable,
+    )?;
+    let state = LabeledState {
+        state: trial,
+        target,
+        step,
+    };
+    Ok(match (other, stable) {
+        (true, true) => Successor::Continuous(state),
+        (false, true) => Successor::Before(state),
+        _ => Successor::Unstable,
+    })
+}
+
+/// What [`successor`] found.
+enum Successor<const D: usize> {
+    /// A stable state on another network: the change is continuous.
+    Continuous(LabeledState<D>),
+    /// Balanced, the event's pair came back to its side of the root: a
+    /// stable state of `a`'s own network (the event was not resolved at
+    /// that width: the search goes on above it).
+    Before(LabeledState<D>),
+    /// The new network cannot hold the packing.
+    Unstable,
+}
+
+/// The minimizer report of a Newton trial: status `Newton` when it
+/// converged, `NewtonFailed` otherwise (the reason is the trial's Newton
+/// status).
+fn newton_report(status: NewtonStatus) -> crate::minimize::FireReport {
+    crate::minimize::FireReport {
+        status: if status == NewtonStatus::Converged {
+            crate::minimize::MinimizerStatus::Newton
+        } else {
+            crate::minimize::MinimizerStatus::NewtonFailed
+        },
+        iterations: 0,
+        energy: 0.0,
+        mean_force_sq: 0.0,
+    }
 }
 
 /// `1 / sum |u_i|^2` (infinite for a zero tangent).
