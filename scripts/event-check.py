@@ -27,30 +27,47 @@ the recorded bracket [phi_lower, phi_upper]:
    solve in f64 (iterative refinement), so the balanced states, and the event
    function on them, are resolved some 2000 times below an f64 ulp of a
    coordinate;
-4. the event function of the change along this family: for an opened pair
+4. the event function g of the change along this family: for an opened pair
    its overlap delta_ij, for a formed pair (not in N) its gap r/sigma_ij - 1.
-   A wide scan (41 points over |t| <= 1e-6) and a local scan (41 points over
-   |t| <= 1e-9) bracket its sign change nearest to t = 0, going from + to -;
-   the local scan gives linear and quadratic interpolations, and a
-   regula falsi (Illinois) on fresh solves narrows it to 1e-3 eps: phi*_indep.
-   Should the family end before the root (Newton fails or the pinned Hessian
-   loses positive definiteness: a fold), that is reported instead;
-5. the comparison: (phi*_indep - phi_lower)/phi_lower in units of eps_mach,
-   and whether phi*_indep lies within [phi_lower - k ulps, phi_upper + k ulps]
-   (k = 8, ulps of phi: numpy.spacing), with its distance outside in ulps;
-   the independent pressure on N at phi*_indep against the recorded P*
-   (pressure_star); and, at the root, whether another pair's event came
-   first (another overlap of N or gap among non-rattlers already <= 0).
+   A state is good when balanced (largest net force below 1e-2 f64 floors
+   eps_mach (L k_max + f_max): the longdouble solve got there) and stable
+   (pinned Hessian positive definite) with g > 0. From a good state at
+   phi_lower (or, when the polished lower end has g <= 0 or none is found
+   there, the first good one 2^k ulps below), continuation downwards over a
+   local scan (41 points over |t| <= 1e-9: the slope dg/dt), then upwards
+   over the local and a wide scan (41 points over |t| <= 1e-6, then doubling
+   up to 1e-2) to the first state that is not good, and bisection (every
+   trial from the good state below it) to 0.01 eps in t. The change is a
+   root of g when g -> 0 from both sides (phi*_indep by linear interpolation
+   between the two last states), else the end of the lower family: no
+   balanced state above (a fold; Newton, with a backtracking line search on
+   the largest net force, stalls) or g jumps to another branch;
+5. the comparison: t* = (phi*_indep - phi_lower)/phi_lower in units of
+   eps_mach, and whether phi*_indep lies within [phi_lower - k ulps,
+   phi_upper + k ulps] (k = 8, ulps of phi: numpy.spacing), with its
+   distance outside in ulps; the independent pressure on N at phi*_indep
+   against the recorded P* (pressure_star); and whether another pair's event
+   came first (another overlap of N or gap among non-rattlers <= 0 at the
+   last good state).
 
-Alongside: the resolution, eps_mach L / (sigma_ij |dg/dt|) in ulps of phi (a
-rounding of one coordinate moves the root by this much: the floor below
-which no f64 simulation can place a change), and the shift of the root that
-polishing the recorded lower end (balanced only to its f64 floor) causes.
+Alongside, the precision of the recorded location itself: the resolution
+eps_mach L / (sigma_ij |dg/dt|) in ulps of phi (a rounding of one coordinate
+moves the root by this much), and the polish shift, -(g(polished) -
+g(recorded))/(dg/dt) in ulps: how far the root moves when the recorded lower
+end, balanced only to its f64 floor, is balanced exactly (a soft mode
+amplifies the floor). A disagreement is "explained" when the distance outside
+is within k + resolution + |polish shift| (the root of g on the recorded
+state lies in the bracket), or, for the end of the family, when no exact
+balanced state exists at phi_lower but the best one there is within 4 f64
+floors (what the simulator accepts as balanced).
 
-    ~/.cache/jamrec-venv/bin/python scripts/event-check.py RUN.mcap... [--json] [--k 8]
+    ~/.cache/jamrec-venv/bin/python scripts/event-check.py RUN.mcap... [--json] [--k 8] [--accept-explained]
 
-Exit code 0 if every checked change agrees, 1 if one disagrees, 2 if an input
-cannot be read.
+Text output: per file and in total the counts (checked, agree, disagree,
+skipped by reason) and the largest discrepancies, one row per checked change,
+then the disagreements; --json prints one JSON object instead. Exit code 0 if
+every checked change agrees (with --accept-explained: or its disagreement is
+explained), 1 if one disagrees, 2 if an input cannot be read.
 """
 import argparse
 import importlib.util
@@ -79,9 +96,14 @@ GAP_CUTOFF = 0.05  # non-network pairs with r/sigma - 1 below this are watched
 MAX_STEP = 0.05  # longest Newton step (sigma_s); longer ones are shortened
 PRECISE = 1e-2  # a balanced state: largest net force below this many f64 floors eps (L k_max + f_max)
 
-CAUSES = {0: "unspecified", 1: "continuous", 2: "fold", 3: "unstable_successor", 4: "collapse",
-          5: "rejamming", 6: "relaxed"}
-EVENTS = {0: "unspecified", 1: "formed", 2: "opened", 3: "instability", 4: "rearrangement"}
+
+
+def enum_name(msg, field, prefix):
+    """An enum field by the name the file's own schema gives it (CHANGE_CAUSE_FOLD: "fold")."""
+    v = getattr(msg, field)
+    fd = msg.DESCRIPTOR.fields_by_name[field]
+    ev = fd.enum_type.values_by_number.get(v) if fd.enum_type is not None else None
+    return ev.name.removeprefix(prefix).lower() if ev is not None else str(v)
 
 
 class Unreadable(Exception):
@@ -223,7 +245,7 @@ class Family:
                 break
             step = min(1.0, MAX_STEP / max(float(np.abs(dx).max()), 1e-300))
             dxl = np.asarray(dx, LD)
-            for _ in range(40):
+            for _ in range(12):
                 Xn = X.reshape(-1).copy()
                 Xn[self.free] += LD(step) * dxl
                 Xn = Xn.reshape(self.n, self.dim)
@@ -253,22 +275,6 @@ class Family:
         # Balanced: well below the f64 floor (what the longdouble solve is for), and stable.
         info["ok"] = bool(gn <= PRECISE * floor64 and lam > 0)
         return X, info
-
-    def event_gradient(self, X, L, k, formed):
-        """d g / d x on the free coordinates, g the overlap of network pair k (opened) or the
-        gap of watched pair k (formed)."""
-        if formed:
-            i, j, sig, sh = self.wi[k], self.wj[k], self.wsig[k], self.wshift[k]
-        else:
-            i, j, sig, sh = self.ii[k], self.jj[k], self.sig[k], self.shift[k]
-        d = X[i] - X[j] - sh * L
-        u = np.asarray(d / np.sqrt((d * d).sum()) / sig, float)
-        if not formed:
-            u = -u
-        J = np.zeros((self.n, self.dim))
-        J[i] += u
-        J[j] -= u
-        return J.reshape(-1)[self.free]
 
     def observe(self, X, L):
         d, r, delta, du, d2u = self.terms(X, L)
@@ -380,12 +386,12 @@ def locate(tr, row, ulp_t):
     while t < 1e-2:
         t *= 2
         grid.append(t)
-    ta, tb = t_lo, None
+    ta, tb, eb = t_lo, None, None
     above = []
     for t in grid:
         e = tr.solve(t, ta)
         if not e["good"]:
-            tb = t
+            tb, eb = t, e
             break
         above.append(e)
         ta = t
@@ -397,7 +403,7 @@ def locate(tr, row, ulp_t):
         row["slope"] = float(np.polyfit([e["t"] - t_lo for e in near], [e["g"] for e in near], 1)[0])
     if tb is None:
         return "no root and no end of the family up to 1e-2", None, None, None
-    # Bisection, every trial from the good state below it.
+    # Bisection, every trial from the good state below it; eb is the state that made tb bad.
     while tb - ta > ROOT_TOL:
         mid = 0.5 * (ta + tb)
         if not ta < mid < tb:
@@ -406,26 +412,25 @@ def locate(tr, row, ulp_t):
         if e["good"]:
             ta = mid
         else:
-            tb = mid
+            tb, eb = mid, e
     ea = tr.states[ta]
-    eb = tr.solve(tb, ta)
     slope = abs(row.get("slope") or 0.0)
-    cont = 1e4 * max(slope, 1.0) * (tb - ta) + 1e-15
+    cont = 100 * max(slope, 1.0) * (tb - ta) + 1e-16  # |g| this small: at the root
     row["g_below"], row["g_above"] = ea["g"], eb["g"]
     row["lambda_min_below"] = ea["info"]["lambda_min"]
-    if eb["good"]:  # the two ends agree at the longdouble resolution of L: the root is there
-        return "root", float(tb), ea, eb
-    if eb["info"]["ok"] and eb["g"] <= 0 and abs(eb["g"] - ea["g"]) <= cont:
-        tstar = ta - ea["g"] * (tb - ta) / (eb["g"] - ea["g"]) if eb["g"] != ea["g"] else ta
-        return "root", float(tstar), ea, eb
+    row["above_ok"] = eb["info"]["ok"]
+    if abs(ea["g"]) <= cont:
+        if eb["info"]["ok"] and eb["g"] <= 0 and abs(eb["g"]) <= cont and eb["g"] != ea["g"]:
+            return "root", float(ta - ea["g"] * (tb - ta) / (eb["g"] - ea["g"])), ea, eb
+        return "root (no balanced state right above it)" if not eb["info"]["ok"] else "root", float(ta), ea, eb
     if not eb["info"]["ok"]:
         return "family ends (no balanced state above: fold)", float(tb), ea, eb
     return "family ends (g jumps: another branch above)", float(tb), ea, eb
 
 
 def check_change(m, header, path, k_ulps):
-    row = dict(file=path, change_index=int(m.change_index), cause=CAUSES.get(m.cause, str(m.cause)),
-               event_recorded=EVENTS.get(m.event, str(m.event)), escaped=bool(m.escaped))
+    row = dict(file=path, change_index=int(m.change_index), cause=enum_name(m, "cause", "CHANGE_CAUSE_"),
+               event_recorded=enum_name(m, "event", "CHANGE_EVENT_"), escaped=bool(m.escaped))
     lo, up = m.lower, m.upper
     dim = lo.dim or header.dim
     xl, s, net_l, rat_l = backbone(lo, header)
@@ -521,7 +526,7 @@ def check_change(m, header, path, k_ulps):
     # the exact one, lies in the bracket); for the family's end, when no exact balanced state
     # exists at phi_lower but the best state there is within 4 f64 floors (what the
     # simulator accepts as balanced).
-    if outcome == "root":
+    if outcome.startswith("root"):
         res = (row.get("resolution_ulps") or 0.0) + abs(row.get("polish_shift_ulps") or 0.0)
         row["explained"] = bool(abs(outside) <= k_ulps + res)
     else:
@@ -635,7 +640,7 @@ def main():
         verdict = "yes" if r.get("agree") else ("no (explained)" if r.get("explained") else "NO")
         print(f"  {Path(r['file']).name:<22} {r['change_index']:>4} {r['kind']:<6} {str(tuple(r['pair'])):<9} "
               f"{r['cause']:<18} {fmt(r.get('bracket_ulps'), '8.3g')} {fmt(r.get('t_star_eps'), '10.3f')} "
-              f"{fmt(r.get('from_lower_ulps'), '8.2f')} {fmt(r.get('from_upper_ulps'), '8.3g')} "
+              f"{fmt(r.get('from_lower_ulps'), '8.2f')} {fmt(r.get('from_upper_ulps'), '8.2f')} "
               f"{fmt(r.get('outside_ulps'), '8.2f')} {fmt(r.get('resolution_ulps'), '7.2f')} "
               f"{fmt(r.get('polish_shift_ulps'), '8.2f')} {fmt(r.get('pressure_star_rel_diff'), '9.1e')}  {verdict}"
               + ("" if r.get("outcome") == "root" else f"  [{r.get('outcome')}]"))
@@ -644,7 +649,7 @@ def main():
         extra = ""
         if r.get("earlier_events"):
             extra += f"; other events at or before it: {r['earlier_events']}"
-        if r.get("outcome") != "root" and r.get("lower_residual_f64_floors") is not None:
+        if not r.get("outcome", "").startswith("root") and r.get("lower_residual_f64_floors") is not None:
             extra += (f"; best state on N at phi_lower: {r['lower_residual_f64_floors']:.3g} f64 floors, "
                       f"lambda_min {r['lower_lambda_min']:.3g}")
         print(f"  {r['file']}: change {r['change_index']} {r['kind']} {tuple(r['pair'])} (cause {r['cause']}): "

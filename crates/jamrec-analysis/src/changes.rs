@@ -593,6 +593,7 @@ pub fn cause_name(cause: i32) -> &'static str {
         Ok(msg::ChangeCause::Collapse) => "collapse",
         Ok(msg::ChangeCause::Rejamming) => "rejamming",
         Ok(msg::ChangeCause::Relaxed) => "relaxed",
+        Ok(msg::ChangeCause::Coexisting) => "coexisting",
         _ => "unspecified",
     }
 }

@@ -167,6 +167,7 @@ pub fn bracket_interval<const D: usize>(
                 Cause::Collapse => msg::ChangeCause::Collapse,
                 Cause::Rejamming => msg::ChangeCause::Rejamming,
                 Cause::Relaxed => msg::ChangeCause::Relaxed,
+                Cause::Coexisting => msg::ChangeCause::Coexisting,
             },
             escaped: refined.escaped,
             restarts: refined.restarts,
@@ -371,10 +372,14 @@ fn emit_change<const D: usize>(
     let upper_moduli = ctx.moduli(&b.state, lb);
     // A lower end past its family's pressure maximum (B < 0 on a stable
     // state, Cholesky) is on the way to a fold: the fold is the cause of
-    // anything but a continuation, a collapse or a re-jamming.
+    // anything but a continuation, a collapse or a re-jamming. Also when the
+    // family still continues, stable, up to the upper end's phi: under
+    // pressure control the packing leaves it at its pressure maximum.
     if matches!(
         mechanics.cause,
-        msg::ChangeCause::UnstableSuccessor | msg::ChangeCause::Relaxed
+        msg::ChangeCause::UnstableSuccessor
+            | msg::ChangeCause::Relaxed
+            | msg::ChangeCause::Coexisting
     ) && lower_moduli.bulk < 0.0
         && lower_moduli.solver == msg::Solver::SparseCholesky as i32
     {

@@ -117,6 +117,10 @@ pub enum Cause {
     /// FIRE relaxed the packing past the event and Newton saw no mechanism
     /// (it stopped on a network change, a stall or its step cap).
     Relaxed,
+    /// No instability: `a`'s family continued, stable, to within a few
+    /// ulps of the upper end, another minimum at the same phi (reached by the
+    /// ladder's relaxation, not along the path).
+    Coexisting,
     /// The upper end is unjammed.
     Collapse,
     /// The lower end is unjammed.
@@ -328,6 +332,8 @@ pub fn refine_in_phi<const D: usize>(
     // network): the family of `a` ends below it, a fold if `a`'s soft mode
     // is the tangent's direction.
     let mut hi_failed = false;
+    // Some upper bound had no state of a's family (before a restart).
+    let mut fold_seen = false;
     // The upper end came from Newton's continuation onto the new network;
     // the trial at `phi_hi` showed the successor unstable; a relaxation past
     // the event stopped on a saddle.
@@ -587,6 +593,9 @@ pub fn refine_in_phi<const D: usize>(
                 previous = None;
                 softening = None;
                 fold_tried = false;
+                // Newton found no state of a's family above: what ends it
+                // there is a fold, whether FIRE finds N_a past it or not.
+                fold_seen |= hi_failed;
                 if restarts >= REFINE_MAX_RESTARTS {
                     let (upper, steps) =
                         escape(ctx, a, b, target_index, &|net| *net != net_a, hi_failed)?;
@@ -649,7 +658,10 @@ pub fn refine_in_phi<const D: usize>(
         Cause::Continuous
     } else if successor_unstable || saddle {
         Cause::UnstableSuccessor
-    } else if hi_failed {
+    } else if phi_hi >= b.state.phi() && !out.capped {
+        // Every trial stayed on a's family up to b's phi.
+        Cause::Coexisting
+    } else if hi_failed || fold_seen {
         // No state of a's family a few ulps above it: the family ended
         // there, a fold (the only generic end of a smooth family).
         Cause::Fold
