@@ -417,20 +417,25 @@ fn position_jump(lower: &msg::PackingState, upper: &msg::PackingState) -> f64 {
 }
 
 /// One elementary event: a single contact added or removed with the
-/// rattler set unchanged, or a single particle joining (leaving) the
-/// backbone with only its own contacts added (removed).
+/// rattler set unchanged, or one particle or a cluster of particles (a
+/// dimer whose cage closes) joining (leaving) the backbone with only their
+/// own contacts added (removed).
 fn elementary(c: &msg::ContactChange) -> bool {
     let (added, removed) = (c.added_i.len(), c.removed_i.len());
     let rattlers = c.rattlers_left.len() + c.rattlers_entered.len();
-    let own = |i: &[u32], j: &[u32], p: u32| i.iter().zip(j).all(|(&a, &b)| a == p || b == p);
-    match (
-        rattlers,
-        c.rattlers_left.first(),
-        c.rattlers_entered.first(),
-    ) {
+    // Every pair touches the set (a cluster of rattlers joins or leaves
+    // together: a dimer whose cage closes brings its own contact).
+    let own = |i: &[u32], j: &[u32], set: &[u32]| {
+        i.iter()
+            .zip(j)
+            .all(|(a, b)| set.contains(a) || set.contains(b))
+    };
+    match (rattlers, c.rattlers_left.len(), c.rattlers_entered.len()) {
         (0, _, _) => added + removed == 1,
-        (1, Some(&p), None) => removed == 0 && added > 0 && own(&c.added_i, &c.added_j, p),
-        (1, None, Some(&p)) => added == 0 && removed > 0 && own(&c.removed_i, &c.removed_j, p),
+        (_, _, 0) => removed == 0 && added > 0 && own(&c.added_i, &c.added_j, &c.rattlers_left),
+        (_, 0, _) => {
+            added == 0 && removed > 0 && own(&c.removed_i, &c.removed_j, &c.rattlers_entered)
+        }
         _ => false,
     }
 }
@@ -866,9 +871,26 @@ mod tests {
             ..Default::default()
         };
         assert!(elementary(&leaves));
+        // A cluster leaves with its own contacts only: one event (the
+        // replay's excess rule and continuity still decide the kind).
         let mut two = leaves.clone();
         two.rattlers_entered = vec![4, 6];
-        assert!(!elementary(&two), "two particles leave");
+        assert!(elementary(&two), "a dimer leaves");
+        two.removed_i.push(1);
+        two.removed_j.push(2);
+        assert!(!elementary(&two), "a contact of neither");
+        // The golden N = 16 run's dimer: 5 and 6 join together, each with
+        // two contacts to the backbone and one to the other.
+        let dimer = msg::ContactChange {
+            added_i: vec![0, 2, 5, 5, 6],
+            added_j: vec![5, 6, 6, 9, 14],
+            rattlers_left: vec![5, 6],
+            ..Default::default()
+        };
+        assert!(elementary(&dimer));
+        let mut mixed = dimer.clone();
+        mixed.rattlers_entered = vec![3];
+        assert!(!elementary(&mixed), "particles join and leave at once");
     }
 
     #[test]

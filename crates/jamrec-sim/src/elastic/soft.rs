@@ -5,7 +5,7 @@
 
 use super::Backbone;
 use super::hessian::PinnedFactor;
-use super::tangent::{family_tangent, lowest_eigenvalue};
+use super::tangent::{family_tangent, largest_eigenvalue, lowest_eigenvalue};
 use crate::energy::{ForceField, Observables};
 use crate::space::Packing;
 
@@ -15,6 +15,11 @@ pub struct SoftSpots {
     /// Lowest non-trivial eigenvalue of the backbone Hessian (NaN when the
     /// pinned Hessian cannot be factored or there is no backbone).
     pub lambda_min: f64,
+    /// Largest eigenvalue of the backbone Hessian (power iteration to 1e-6
+    /// relative; NaN without a backbone): `lambda_min / lambda_max` is the
+    /// Hessian's conditioning, and how close the state is to a fold on
+    /// the scale of its stiffest mode.
+    pub lambda_max: f64,
     /// Smallest gap `r - sigma` among the non-overlapping neighbour pairs
     /// (infinite if none) and the pair.
     pub smallest_gap: (f64, u32, u32),
@@ -26,6 +31,9 @@ pub struct SoftSpots {
     /// pressure there, `P + B d ln phi` (NaN without a factorizable Hessian).
     pub next_event: (f64, u32, u32, f64),
 }
+
+/// Most power iterations for [`SoftSpots::lambda_max`].
+pub const LAMBDA_MAX_ITERATIONS: u32 = 500;
 
 /// Measures the soft spots of `packing` (its observables `obs`).
 #[must_use]
@@ -70,6 +78,11 @@ pub fn soft_spots<const D: usize>(
     };
     SoftSpots {
         lambda_min,
+        lambda_max: if obs.backbone.is_empty() {
+            f64::NAN
+        } else {
+            largest_eigenvalue(&bb, LAMBDA_MAX_ITERATIONS, 1e-6)
+        },
         smallest_gap: gap,
         weakest_contact: weak,
         next_event,
@@ -143,8 +156,10 @@ fn predict_event<const D: usize>(
         } else {
             (drate > 0.0).then(|| (sigma - r) / drate)
         };
+        // A pair exactly at contact (r = sigma in f64, the gap closing)
+        // is the next event, at 0.
         if let Some(x) = root
-            && x > 0.0
+            && x >= 0.0
             && x < best.0
         {
             best = (x, i.min(j), i.max(j));

@@ -118,3 +118,46 @@ pub fn lowest_eigenvalue<const D: usize>(
     }
     (lambda, v, it)
 }
+
+/// The largest eigenvalue of the backbone Hessian by power iteration (no
+/// factorization: one sparse product per iteration), from the same
+/// deterministic start as [`lowest_eigenvalue`], until the Rayleigh
+/// quotient changes by at most `rel_tol` relative (or `max_iterations`).
+/// NaN without a backbone.
+#[must_use]
+pub fn largest_eigenvalue<const D: usize>(
+    bb: &Backbone<D>,
+    max_iterations: u32,
+    rel_tol: f64,
+) -> f64 {
+    let n = bb.n_particles();
+    let mut v: Vec<Vector<D>> = (0..n)
+        .map(|p| {
+            if bb.rattler[p] {
+                Vector::<D>::zeros()
+            } else {
+                Vector::<D>::from_fn(|a, _| ((p * D + a) as f64 * 0.618_033_988_75).fract() - 0.5)
+            }
+        })
+        .collect();
+    project_out_translations(&mut v, &bb.rattler);
+    let mut lambda = f64::NAN;
+    for _ in 0..max_iterations {
+        let norm = dot(&v, &v).sqrt();
+        if norm == 0.0 || !norm.is_finite() {
+            return f64::NAN;
+        }
+        for x in &mut v {
+            *x /= norm;
+        }
+        let mv = hessian_times(bb, &v);
+        let rq = dot(&v, &mv);
+        let done = lambda.is_finite() && (rq - lambda).abs() <= rel_tol * rq.abs();
+        lambda = rq;
+        if done {
+            break;
+        }
+        v = mv;
+    }
+    lambda
+}

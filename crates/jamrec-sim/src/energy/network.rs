@@ -233,3 +233,98 @@ pub fn event_margin<const D: usize>(
     }
     best
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::energy::{Observables, PowerLaw};
+    use crate::space::{NeighborParams, SimBox};
+
+    /// An `m x m` square lattice of large disks (diameter 1.4, spacing `a`,
+    /// every neighbour pair overlapping for `a < 1.4`) with one small disk
+    /// (diameter `s`) in a hole, placed off-centre by `(dx, dy)`. Compressed
+    /// affinely, the lattice stays balanced by symmetry.
+    fn caged(m: usize, a: f64, s: f64, dx: f64, dy: f64) -> Packing<2> {
+        let mut positions = Vec::new();
+        let mut diameters = Vec::new();
+        for i in 0..m {
+            for j in 0..m {
+                positions.push(Vector::<2>::new((i as f64 + 0.5) * a, (j as f64 + 0.5) * a));
+                diameters.push(1.4);
+            }
+        }
+        positions.push(Vector::<2>::new(a + dx, a + dy));
+        diameters.push(s);
+        Packing {
+            positions,
+            diameters,
+            sim_box: SimBox::new(m as f64 * a),
+        }
+    }
+
+    #[test]
+    fn a_caged_disk_joins_where_the_closed_form_says() {
+        let (m, s) = (4usize, 0.5);
+        // The cage closes when the hole's four large disks at a/sqrt 2 touch
+        // the small one: a* = (1.4 + s)/2 * sqrt 2, phi* from the areas.
+        let sigma = 0.5 * (1.4 + s);
+        let a_star = sigma * std::f64::consts::SQRT_2;
+        let area =
+            (m * m) as f64 * std::f64::consts::PI * 0.49 + std::f64::consts::PI * s * s / 4.0;
+        let phi_star = area / (m as f64 * a_star).powi(2);
+        let mut field = ForceField::new(
+            PowerLaw::new(2.0).expect("valid"),
+            1.4,
+            NeighborParams::default(),
+        );
+        let margin_at = |phi: f64, field: &mut ForceField<2>| {
+            let mut p = caged(m, 1.38, s, 0.02, -0.01);
+            p.scale_to_phi(phi);
+            let obs = Observables::measure(&p, field);
+            // Placed at the centre of its cage (a hole centre by symmetry).
+            crate::minimize::place_rattlers(&mut p, &obs.rattler);
+            let e = event_margin(&p, field, &obs.network(), &obs.rattler, &[]);
+            (e, p, obs)
+        };
+        for phi in [0.97 * phi_star, 0.995 * phi_star, 0.9999 * phi_star] {
+            let (e, p, obs) = margin_at(phi, &mut field);
+            assert!(obs.rattler[m * m], "the small disk is a rattler below phi*");
+            assert_eq!(obs.rattler.iter().filter(|r| **r).count(), 1);
+            assert_eq!(e.kind, EventKind::Cage);
+            let a = p.sim_box.box_len / m as f64;
+            let closed = (a / std::f64::consts::SQRT_2 - sigma) / sigma;
+            assert!(
+                (e.value - closed).abs() <= 1e-12,
+                "phi {phi}: cage function {} vs closed form {closed}",
+                e.value
+            );
+            let centre = Vector::<2>::new(a, a);
+            assert!(
+                (p.positions[m * m] - centre).norm() <= 1e-12,
+                "placed at the hole centre"
+            );
+        }
+        // The root of the cage function, bisected on the function itself, is
+        // phi* to rounding.
+        let (mut lo, mut hi) = (0.99 * phi_star, 1.01 * phi_star);
+        assert!(margin_at(lo, &mut field).0.value > 0.0 && margin_at(hi, &mut field).0.value < 0.0);
+        while hi - lo > 4.0 * f64::EPSILON * phi_star {
+            let mid = 0.5 * (lo + hi);
+            if margin_at(mid, &mut field).0.value > 0.0 {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        assert!(
+            ((lo - phi_star) / phi_star).abs() <= 1e-13,
+            "cage closes at {lo}, closed form {phi_star}"
+        );
+        // Past it the small disk has four contacts and joins the backbone.
+        let (e, p, _) = margin_at(1.001 * phi_star, &mut field);
+        assert!(e.value < 0.0 && e.kind == EventKind::Cage);
+        let placed = Observables::measure(&p, &mut field);
+        assert!(!placed.rattler[m * m]);
+        assert_eq!(placed.contacts.iter().filter(|c| c.j == m * m).count(), 4);
+    }
+}

@@ -199,6 +199,7 @@ pub fn packing_state<const D: usize>(
         force_floor_ratio: t.balance.floor_ratio,
         mean_contact_force: t.balance.mean_contact_force,
         lambda_min: finite_or_zero(soft.lambda_min),
+        lambda_max: finite_or_zero(soft.lambda_max),
         smallest_gap: finite_or_zero(soft.smallest_gap.0),
         gap_i: soft.smallest_gap.1,
         gap_j: soft.smallest_gap.2,

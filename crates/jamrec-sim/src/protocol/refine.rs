@@ -361,7 +361,7 @@ pub fn refine_in_phi<const D: usize>(
             let root = next
                 .as_ref()
                 .map(|e| pa * e.event.0.exp_m1())
-                .filter(|d| d.is_finite() && *d > 0.0);
+                .filter(|d| d.is_finite() && *d >= 0.0);
             let pair = next.as_ref().map(|e| (e.event.1, e.event.2));
             let aside = AIM_ULPS * f64::EPSILON * pa;
             let error = match (previous, root, pair) {

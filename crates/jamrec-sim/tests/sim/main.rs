@@ -5,6 +5,7 @@
 
 mod common;
 mod derivatives;
+mod fold;
 mod moduli;
 mod newton;
 mod pressure_max;

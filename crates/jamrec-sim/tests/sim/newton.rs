@@ -295,20 +295,29 @@ fn tangent_matches_finite_differences_in_phi() {
 #[test]
 fn lowest_eigenvalue_matches_a_dense_eigensolver() {
     for (d2, alpha, seed) in [(true, 2.0, 31u64), (true, 2.5, 32), (false, 2.0, 33)] {
-        let (lam, dense) = if d2 {
+        let ((lam, dense), (top, dense_top)) = if d2 {
             eig_pair::<2>(fire_state::<2>(48, 0.87, alpha, seed), alpha)
         } else {
             eig_pair::<3>(fire_state::<3>(48, 0.68, alpha, seed), alpha)
         };
-        eprintln!("lambda_min {lam:.10e} dense {dense:.10e}");
+        eprintln!(
+            "lambda_min {lam:.10e} dense {dense:.10e}; lambda_max {top:.8e} dense {dense_top:.8e}"
+        );
         assert!(
             (lam - dense).abs() <= 1e-8 * dense.abs(),
             "{lam} vs {dense}"
         );
+        // The recorded lambda_max: power iteration to 1e-6 in the Rayleigh
+        // quotient, which lies below the top eigenvalue and converges
+        // quadratically in the eigenvector's error.
+        assert!(
+            top <= dense_top * (1.0 + 1e-12) && top >= dense_top * (1.0 - 1e-4),
+            "{top} vs {dense_top}"
+        );
     }
 }
 
-fn eig_pair<const D: usize>(mut p: Packing<D>, alpha: f64) -> (f64, f64) {
+fn eig_pair<const D: usize>(mut p: Packing<D>, alpha: f64) -> ((f64, f64), (f64, f64)) {
     let mut ff = common::field(&p, alpha);
     newton_polish(&mut p, &mut ff, &NewtonParams::default());
     let obs = Observables::measure(&p, &mut ff);
@@ -316,7 +325,8 @@ fn eig_pair<const D: usize>(mut p: Packing<D>, alpha: f64) -> (f64, f64) {
     let factor = PinnedFactor::new(&bb).expect("stable");
     let (lam, _, _) = lowest_eigenvalue(&bb, &factor, 2000, 1e-14);
     let ev = dense_backbone_eigenvalues(&bb, &obs.rattler);
-    (lam, ev[D])
+    let soft = jamrec_sim::elastic::soft_spots(&p, &mut ff, &obs);
+    ((lam, ev[D]), (soft.lambda_max, ev[ev.len() - 1]))
 }
 
 /// The eigenvalues of the backbone Hessian (rattlers' rows and columns
