@@ -17,8 +17,10 @@
 //! to two more points, at its very ends, where the ladder samples it least,
 //! and a family with one ladder state and both ends is fitted. A family
 //! closed by a jump ends at the instability, where the family approaches a
-//! fold; its lower end is fitted like the rest (issue 20 item 3 decides how
-//! a fit treats the states near a fold). Unjammed ends (`P = 0`) are no
+//! fold; a member past the family's pressure maximum (`B < 0`, between the
+//! maximum and the fold) is not fitted, and the maximum recorded with the
+//! closing change (`lower_pressure_max`, B = 0, finite G) is fitted instead,
+//! in path order. Unjammed ends (`P = 0`) are no
 //! members, so never fitted. A member that repeats the one before it (the
 //! same P and phi: a jump that lands in a ladder target's window records its
 //! upper end and the ladder state as one state) is fitted once.
@@ -51,7 +53,26 @@ impl FamilyColumns {
     pub fn of(t: &Trajectory, f: &Family) -> Self {
         let mut c = Self::default();
         let mut prev: Option<(u64, u64)> = None;
-        for s in &f.points(t) {
+        let mut points = f.points(t);
+        // A family closed past its pressure maximum (a fold ahead): its
+        // recorded maximum, on the family, with finite moduli, is its last
+        // point on the B > 0 side (issue 18 item 5).
+        if let Some(top) = f.closed_by.and_then(|k| t.changes.get(k)).and_then(|ch| {
+            ch.lower_pressure_max
+                .as_ref()
+                .zip(ch.lower_pressure_max_moduli.as_ref())
+        }) {
+            let mut p = crate::trajectory::StatePoint::of(top.0, Some(top.1));
+            // The root of B: its recorded B is zero to the root's rounding,
+            // of either sign.
+            p.bulk = p.bulk.max(0.0);
+            let at = points
+                .iter()
+                .position(|q| q.phi > p.phi)
+                .unwrap_or(points.len());
+            points.insert(at, p);
+        }
+        for s in &points {
             // A jump that lands in a ladder target's window records one
             // state twice, as its upper end and as the ladder state (the
             // same P and phi): fitted once.
@@ -59,8 +80,13 @@ impl FamilyColumns {
             if prev.replace(key) == Some(key) {
                 continue;
             }
+            // States past the family's pressure maximum (B < 0: P falls
+            // towards the fold while G runs to -infinity) are not on the
+            // branch `A P^e - B P` describes, and a pressure-controlled
+            // protocol never reaches them: they are kept out of the fits.
             if s.pressure.is_finite()
                 && s.pressure > 0.0
+                && !(s.bulk < 0.0)
                 && s.g.is_finite()
                 && s.g_affine.is_finite()
                 && s.g_nonaffine.is_finite()
