@@ -1,34 +1,68 @@
 //! The Rerun sink: streams a run into a `.rrd` file, a spawned local viewer
 //! or a remote viewer, so a compression can be scrubbed in the Rerun viewer.
+//! It reads messages only (the simulator is no dependency): the geometry it
+//! draws is `periodic`'s, the simulator's Lees-Edwards convention rewritten.
 //!
-//! Entity layout (2D; the 3D layout is the same with `*3D` archetypes):
-//! - `packing/particles`: disks at their wrapped positions, radius
-//!   `sigma_i / 2`, coloured small (blue), large (orange) or rattler (grey);
-//! - `packing/contacts`: one segment per backbone contact, from particle `i`
-//!   to the nearest image of `j`, width proportional to the contact force;
-//! - `packing/displacement`: arrows of the non-affine displacement from the
-//!   previous accepted state, scaled so the longest is half a small diameter;
-//! - `packing/box`: the periodic box outline;
-//! - `series/*`: `log10 P`, `phi`, `G`, `B`, `N_c - N_c^0` and (format 1.1)
-//!   `log10 lambda_min`, the lowest non-trivial Hessian eigenvalue, per
-//!   accepted state, and `log10 P` of every compression step;
-//!   `series/log10_P/predicted_event` is the pressure of the next contact
-//!   change predicted along the family tangent at each state and
-//!   `series/log10_P/event` the located `P*` of each change, drawn in the
-//!   `log10 P` plot;
-//! - `log`: one text line per contact change and per run end.
+//! Entity layout (2D; the 3D layout is the same with `*3D` archetypes), on
+//! each accepted ladder state:
+//! - `packing/particles`: one disk per particle at its position wrapped into
+//!   the cell `[0, L)^d`, radius `sigma_i / 2`, coloured small (blue), large
+//!   (orange) or rattler (grey);
+//! - `packing/images/particles`: the periodic images of the disks that cross
+//!   an edge, where they reach into the cell (up to 3 at a corner in 2D, 7
+//!   in 3D); across the top and bottom edges an image is shifted by
+//!   `gamma L` in `x` (Lees-Edwards, `gamma` the strain reduced to
+//!   `[-1/2, 1/2)`);
+//! - `packing/contacts`: one segment per backbone contact, from `i` to the
+//!   nearest image of `j`, width by the contact force;
+//!   `packing/images/contacts`: where a contact crosses an edge, its
+//!   translates that reach into the cell (the segment from the image of `i`
+//!   near `j` to `j`). With the images, the picture inside the cell is that
+//!   of the infinite periodic packing (tested: `periodic`'s tests against
+//!   brute force, tests/viewer/check_png.py on the viewer's own pixels);
+//!   outside it only the overhangs of what crosses an edge are drawn;
+//! - `packing/displacement`, `packing/images/displacement`: arrows of the
+//!   non-affine displacement from the previous accepted state, at the
+//!   particles and their images, scaled so the longest is half a small
+//!   diameter;
+//! - `packing/box`: the cell's outline, drawn over everything (in 2D the
+//!   square `[0, L]^2` the picture is periodic in; in 3D the cube);
+//! - `series/*`: `log10_P`, `phi`, `G`, `B`, `excess_contacts`
+//!   (`N_c - N_c^0`) and `log10_lambda_min` (format 1.1: the lowest
+//!   non-trivial eigenvalue of the backbone Hessian) per accepted state;
+//!   `series/log10_P/predicted_event` the pressure of the next contact change
+//!   predicted along the family tangent at each state; each contact change a
+//!   marker at `series/log10_P/{point,jump}_change` (at `log10 P*`) and
+//!   `series/excess_contacts/{point,jump}_change` (the upper end's
+//!   `N_c - N_c^0`), on the state after the change. Point or jump is read
+//!   from the recorded `ContactChange.cause` (the replay's kind is not in
+//!   the recording): `CHANGE_CAUSE_CONTINUOUS` is a point change, every other
+//!   cause (fold, unstable successor, collapse, rejamming, relaxed,
+//!   coexisting, and unspecified, as in the reference protocol and files
+//!   before 1.3) a jump. `series/step_log10_P`: `log10 P` of every
+//!   compression step, on the `step` timeline only;
+//! - `log`: one text line per contact change (with its cause) and per run end.
 //!
-//! Timelines: `step` (the compression-step clock) and `state` (accepted
-//! ladder states). A blueprint lays out the spatial view beside the plots.
+//! Only ladder states are drawn and plotted (seed, switch and bracket states
+//! are in the recording, not on the state timeline).
+//!
+//! Timelines: `state` (accepted ladder states, 0, 1, ...) and `step` (the
+//! compression-step clock, every step). The default blueprint (`blueprint`)
+//! puts the packing beside six series panels, one per series above with its
+//! markers, and selects the `state` timeline, so the panels show the whole
+//! run state by state; the `step` timeline keeps the full detail.
+
+
+mod blueprint;
+mod periodic;
+mod scene;
 
 use std::path::PathBuf;
 
-use rerun::blueprint::{
-    Blueprint, ContainerLike, Horizontal, Spatial2DView, Spatial3DView, TimeSeriesView, Vertical,
-};
-
 use jamrec_msg::msg;
 use jamrec_msg::record::{Message, RecordError, Sink};
+
+use scene::Scene;
 
 /// Where the Rerun stream goes.
 #[derive(Clone, Debug, Default)]
@@ -54,9 +88,8 @@ pub struct RerunSink {
     rec: rerun::RecordingStream,
     dim: usize,
     alpha: f64,
-    last_positions: Vec<f64>,
-    last_box: f64,
-    last_strain: f64,
+    /// The last accepted state drawn: its index, step and picture.
+    last: Option<(u64, u64, Scene)>,
 }
 
 fn rerr(e: impl std::fmt::Display) -> RecordError {
@@ -65,29 +98,14 @@ fn rerr(e: impl std::fmt::Display) -> RecordError {
     }
 }
 
-/// The layout: the particles on the left, the series stacked on the right.
-fn blueprint(dim: usize) -> Blueprint {
-    let spatial = if dim == 3 {
-        ContainerLike::from(Spatial3DView::new("packing").with_origin("/packing"))
-    } else {
-        ContainerLike::from(Spatial2DView::new("packing").with_origin("/packing"))
-    };
-    let series = [
-        "log10_P",
-        "phi",
-        "G",
-        "B",
-        "excess_contacts",
-        "log10_lambda_min",
-    ]
-    .map(|name| {
-        ContainerLike::from(TimeSeriesView::new(name).with_origin(format!("/series/{name}")))
-    });
-    Blueprint::new(
-        Horizontal::new(vec![spatial, ContainerLike::from(Vertical::new(series))])
-            .with_column_shares([3.0, 2.0]),
-    )
-    .with_auto_views(false)
+/// `[x, y]` of a point, in the viewer's `f32`.
+fn xy(p: &periodic::Point) -> [f32; 2] {
+    [p[0] as f32, p[1] as f32]
+}
+
+/// `[x, y, z]` of a point, in the viewer's `f32`.
+fn xyz(p: &periodic::Point) -> [f32; 3] {
+    p.map(|c| c as f32)
 }
 
 impl RerunSink {
@@ -98,8 +116,8 @@ impl RerunSink {
         application: &'static str,
     ) -> Result<Self, RecordError> {
         use rerun::sink::{FileSink, GrpcSink, LogSink};
-        let builder =
-            rerun::RecordingStreamBuilder::new(application).with_blueprint(blueprint(dim));
+        let builder = rerun::RecordingStreamBuilder::new(application)
+            .with_blueprint(blueprint::blueprint(dim));
         let mut sinks: Vec<Box<dyn LogSink>> = Vec::new();
         if let Some(path) = &targets.save {
             sinks.push(Box::new(FileSink::new(path.clone()).map_err(rerr)?));
@@ -129,9 +147,7 @@ impl RerunSink {
             rec,
             dim,
             alpha: 2.0,
-            last_positions: Vec::new(),
-            last_box: 0.0,
-            last_strain: 0.0,
+            last: None,
         })
     }
 
@@ -144,154 +160,22 @@ impl RerunSink {
         Ok(())
     }
 
-    /// Lees-Edwards wrap of a position into the primary cell.
-    fn wrap(&self, x: &[f64]) -> [f64; 3] {
-        let (l, g) = (self.last_box, self.last_strain - self.last_strain.round());
-        let mut p = [x[0], x[1], if self.dim == 3 { x[2] } else { 0.0 }];
-        let ny = (p[1] / l).floor();
-        p[1] -= ny * l;
-        p[0] -= ny * g * l;
-        p[0] -= l * (p[0] / l).floor();
-        p[2] -= l * (p[2] / l).floor();
-        p
-    }
-
-    /// Minimum-image separation `x_i - x_j`.
-    fn min_image(&self, mut d: [f64; 3]) -> [f64; 3] {
-        let (l, g) = (self.last_box, self.last_strain - self.last_strain.round());
-        let n = (d[1] / l).round();
-        d[1] -= n * l;
-        d[0] -= n * g * l;
-        d[0] -= l * (d[0] / l).round();
-        d[2] -= l * (d[2] / l).round();
-        d
+    /// Puts what follows on accepted state `k`: the `state` timeline at `k`
+    /// and, when `k` is the last state drawn, the `step` timeline at its step.
+    fn at_state(&self, k: u64) {
+        self.rec.set_time_sequence("state", k as i64);
+        if let Some((index, step, _)) = &self.last
+            && *index == k
+        {
+            self.rec.set_time_sequence("step", *step as i64);
+        }
     }
 
     fn log_state(&mut self, s: &msg::PackingState) -> Result<(), RecordError> {
-        let d = self.dim;
-        self.last_box = s.box_len;
-        self.last_strain = s.strain;
-        self.last_positions = s.positions.clone();
-        self.rec.set_time_sequence("state", s.state_index as i64);
-        self.rec.set_time_sequence("step", s.step as i64);
-        let n = s.diameters.len();
-        let mut rattler = vec![false; n];
-        for &r in &s.rattlers {
-            if let Some(x) = rattler.get_mut(r as usize) {
-                *x = true;
-            }
-        }
-        let small = s.diameters.iter().copied().fold(f64::INFINITY, f64::min);
-        let colors: Vec<rerun::Color> = (0..n)
-            .map(|i| {
-                if rattler[i] {
-                    rerun::Color::from_rgb(160, 160, 160)
-                } else if s.diameters[i] <= small * 1.0001 {
-                    rerun::Color::from_rgb(66, 133, 244)
-                } else {
-                    rerun::Color::from_rgb(244, 160, 0)
-                }
-            })
-            .collect();
-        let pos: Vec<[f64; 3]> = s.positions.chunks(d).map(|x| self.wrap(x)).collect();
-        let radii: Vec<f32> = s.diameters.iter().map(|&x| (0.5 * x) as f32).collect();
-        // Contacts: segment from i to the nearest image of j; width by force.
-        let mut segs = Vec::with_capacity(s.contact_i.len());
-        let mut forces = Vec::with_capacity(s.contact_i.len());
-        for (&i, &j) in s.contact_i.iter().zip(&s.contact_j) {
-            let (i, j) = (i as usize, j as usize);
-            if i >= n || j >= n {
-                continue;
-            }
-            let sep = self.min_image([
-                pos[i][0] - pos[j][0],
-                pos[i][1] - pos[j][1],
-                pos[i][2] - pos[j][2],
-            ]);
-            let r = (sep[0] * sep[0] + sep[1] * sep[1] + sep[2] * sep[2]).sqrt();
-            let sigma = 0.5 * (s.diameters[i] + s.diameters[j]);
-            let overlap = (1.0 - r / sigma).max(0.0);
-            forces.push(overlap.powf(self.alpha - 1.0) / sigma);
-            segs.push([
-                pos[i],
-                [pos[i][0] - sep[0], pos[i][1] - sep[1], pos[i][2] - sep[2]],
-            ]);
-        }
-        let fmax = forces
-            .iter()
-            .copied()
-            .fold(0.0, f64::max)
-            .max(f64::MIN_POSITIVE);
-        let widths: Vec<f32> = forces
-            .iter()
-            .map(|f| (0.02 + 0.13 * f / fmax) as f32)
-            .collect();
-        let red = rerun::Color::from_rgb(200, 30, 30);
-        let l = s.box_len as f32;
-        if d == 3 {
-            let p3: Vec<[f32; 3]> = pos.iter().map(|p| p.map(|x| x as f32)).collect();
-            self.rec
-                .log(
-                    "packing/particles",
-                    &rerun::Points3D::new(p3)
-                        .with_radii(radii)
-                        .with_colors(colors),
-                )
-                .map_err(rerr)?;
-            let s3: Vec<[[f32; 3]; 2]> = segs
-                .iter()
-                .map(|s| s.map(|p| p.map(|x| x as f32)))
-                .collect();
-            self.rec
-                .log(
-                    "packing/contacts",
-                    &rerun::LineStrips3D::new(s3)
-                        .with_radii(widths)
-                        .with_colors([red]),
-                )
-                .map_err(rerr)?;
-            self.rec
-                .log(
-                    "packing/box",
-                    &rerun::Boxes3D::from_mins_and_sizes([[0.0f32; 3]], [[l, l, l]]),
-                )
-                .map_err(rerr)?;
-        } else {
-            let p2: Vec<[f32; 2]> = pos.iter().map(|p| [p[0] as f32, p[1] as f32]).collect();
-            self.rec
-                .log(
-                    "packing/particles",
-                    &rerun::Points2D::new(p2)
-                        .with_radii(radii)
-                        .with_colors(colors),
-                )
-                .map_err(rerr)?;
-            let s2: Vec<[[f32; 2]; 2]> = segs
-                .iter()
-                .map(|s| s.map(|p| [p[0] as f32, p[1] as f32]))
-                .collect();
-            self.rec
-                .log(
-                    "packing/contacts",
-                    // Above the disks (default draw order 30), so the network shows.
-                    &rerun::LineStrips2D::new(s2)
-                        .with_radii(widths)
-                        .with_colors([red])
-                        .with_draw_order(40.0),
-                )
-                .map_err(rerr)?;
-            // The sheared cell: a parallelogram with the Lees-Edwards offset.
-            let off = (s.strain - s.strain.round()) as f32 * l;
-            let outline = vec![[0.0, 0.0], [l, 0.0], [l + off, l], [off, l], [0.0, 0.0]];
-            self.rec
-                .log(
-                    "packing/box",
-                    &rerun::LineStrips2D::new([outline])
-                        .with_colors([rerun::Color::from_rgb(90, 90, 90)])
-                        .with_radii([0.03]),
-                )
-                .map_err(rerr)?;
-        }
+        let scene = Scene::new(s, self.dim, self.alpha);
+        self.last = Some((s.state_index, s.step, scene));
+        self.at_state(s.state_index);
+        self.log_scene()?;
         self.scalar("log10_P", s.pressure.log10())?;
         self.scalar("phi", s.phi)?;
         // Soft modes (format 1.1): the lowest Hessian eigenvalue and the
@@ -305,54 +189,202 @@ impl RerunSink {
         self.scalar("excess_contacts", f64::from(s.excess_contacts))
     }
 
+    /// The particles, their images, the contacts and their translates, and
+    /// the cell of the last state. The image entities are logged even when
+    /// empty, so that a state without images clears the previous state's.
+    fn log_scene(&self) -> Result<(), RecordError> {
+        let Some((_, _, sc)) = &self.last else {
+            return Ok(());
+        };
+        let image_radii: Vec<f32> = sc.image_of.iter().map(|&i| sc.radii[i]).collect();
+        let image_colors: Vec<rerun::Color> = sc.image_of.iter().map(|&i| sc.colors[i]).collect();
+        let image_widths: Vec<f32> = sc.segment_image_of.iter().map(|&k| sc.widths[k]).collect();
+        let l = sc.cell.box_len as f32;
+        let entities: [(&str, Box<dyn rerun::AsComponents>); 5] = if self.dim == 3 {
+            let points = |c: &[periodic::Point], r: Vec<f32>, col: Vec<rerun::Color>| {
+                Box::new(
+                    rerun::Points3D::new(c.iter().map(xyz))
+                        .with_radii(r)
+                        .with_colors(col),
+                )
+            };
+            let strips = |s: &[[periodic::Point; 2]], w: Vec<f32>| {
+                Box::new(
+                    rerun::LineStrips3D::new(s.iter().map(|s| s.map(|p| xyz(&p))))
+                        .with_radii(w)
+                        .with_colors([scene::RED]),
+                )
+            };
+            [
+                (
+                    "packing/particles",
+                    points(&sc.centres, sc.radii.clone(), sc.colors.clone()),
+                ),
+                (
+                    "packing/images/particles",
+                    points(&sc.image_centres, image_radii, image_colors),
+                ),
+                ("packing/contacts", strips(&sc.segments, sc.widths.clone())),
+                (
+                    "packing/images/contacts",
+                    strips(&sc.segment_images, image_widths),
+                ),
+                (
+                    "packing/box",
+                    Box::new(
+                        rerun::Boxes3D::from_mins_and_sizes([[0.0f32; 3]], [[l, l, l]])
+                            .with_colors([scene::FRAME]),
+                    ),
+                ),
+            ]
+        } else {
+            let points = |c: &[periodic::Point], r: Vec<f32>, col: Vec<rerun::Color>| {
+                Box::new(
+                    rerun::Points2D::new(c.iter().map(xy))
+                        .with_radii(r)
+                        .with_colors(col),
+                )
+            };
+            // Above the disks (default draw order 30), so the network shows.
+            let strips = |s: &[[periodic::Point; 2]], w: Vec<f32>| {
+                Box::new(
+                    rerun::LineStrips2D::new(s.iter().map(|s| s.map(|p| xy(&p))))
+                        .with_radii(w)
+                        .with_colors([scene::RED])
+                        .with_draw_order(40.0),
+                )
+            };
+            // The Lees-Edwards cell [0, L)^2, over everything: inside it the
+            // picture is periodic (the image across the top and bottom edges
+            // is shifted by gamma L in x).
+            let outline = vec![[0.0, 0.0], [l, 0.0], [l, l], [0.0, l], [0.0, 0.0]];
+            [
+                (
+                    "packing/particles",
+                    points(&sc.centres, sc.radii.clone(), sc.colors.clone()),
+                ),
+                (
+                    "packing/images/particles",
+                    points(&sc.image_centres, image_radii, image_colors),
+                ),
+                ("packing/contacts", strips(&sc.segments, sc.widths.clone())),
+                (
+                    "packing/images/contacts",
+                    strips(&sc.segment_images, image_widths),
+                ),
+                (
+                    "packing/box",
+                    Box::new(
+                        rerun::LineStrips2D::new([outline])
+                            .with_colors([scene::FRAME])
+                            .with_radii([0.02])
+                            .with_draw_order(50.0),
+                    ),
+                ),
+            ]
+        };
+        for (entity, archetype) in entities {
+            self.rec.log(entity, archetype.as_ref()).map_err(rerr)?;
+        }
+        Ok(())
+    }
+
     fn log_displacement(&self, m: &msg::DisplacementField) -> Result<(), RecordError> {
-        let d = self.dim;
-        if self.last_positions.len() != m.nonaffine_displacement.len()
+        let Some((index, _, sc)) = &self.last else {
+            return Ok(());
+        };
+        if *index != m.state_index
+            || m.nonaffine_displacement.len() != self.dim * sc.centres.len()
             || m.max_nonaffine_displacement <= 0.0
         {
             return Ok(());
         }
+        self.at_state(m.state_index);
+        // The longest arrow is half a small diameter.
         let scale = 0.5 / m.max_nonaffine_displacement;
-        let origins: Vec<[f64; 3]> = self
-            .last_positions
-            .chunks(d)
-            .map(|x| self.wrap(x))
-            .collect();
-        let vecs: Vec<[f32; 3]> = m
-            .nonaffine_displacement
-            .chunks(d)
-            .map(|u| {
-                [
-                    (u[0] * scale) as f32,
-                    (u[1] * scale) as f32,
-                    if d == 3 { (u[2] * scale) as f32 } else { 0.0 },
-                ]
-            })
-            .collect();
-        let green = rerun::Color::from_rgb(20, 150, 60);
-        if d == 3 {
-            let o: Vec<[f32; 3]> = origins.iter().map(|p| p.map(|x| x as f32)).collect();
-            self.rec
-                .log(
-                    "packing/displacement",
-                    &rerun::Arrows3D::from_vectors(vecs)
-                        .with_origins(o)
-                        .with_colors([green]),
-                )
-                .map_err(rerr)
-        } else {
-            let o: Vec<[f32; 2]> = origins.iter().map(|p| [p[0] as f32, p[1] as f32]).collect();
-            let v: Vec<[f32; 2]> = vecs.iter().map(|v| [v[0], v[1]]).collect();
-            self.rec
-                .log(
-                    "packing/displacement",
-                    &rerun::Arrows2D::from_vectors(v)
-                        .with_origins(o)
-                        .with_colors([green])
-                        .with_draw_order(45.0),
-                )
-                .map_err(rerr)
+        let u: Vec<f64> = m.nonaffine_displacement.iter().map(|x| x * scale).collect();
+        let (origins, vectors) = sc.arrows(&u);
+        let n = sc.centres.len();
+        let green = scene::rgb(20, 150, 60);
+        for (entity, range) in [
+            ("packing/displacement", 0..n),
+            ("packing/images/displacement", n..origins.len()),
+        ] {
+            let (o, v) = (&origins[range.clone()], &vectors[range]);
+            if self.dim == 3 {
+                self.rec
+                    .log(
+                        entity,
+                        &rerun::Arrows3D::from_vectors(v.iter().map(xyz))
+                            .with_origins(o.iter().map(xyz))
+                            .with_colors([green]),
+                    )
+                    .map_err(rerr)?;
+            } else {
+                self.rec
+                    .log(
+                        entity,
+                        &rerun::Arrows2D::from_vectors(v.iter().map(xy))
+                            .with_origins(o.iter().map(xy))
+                            .with_colors([green])
+                            .with_draw_order(45.0),
+                    )
+                    .map_err(rerr)?;
+            }
         }
+        Ok(())
+    }
+
+    /// A contact change: a line in the log and a marker in the `log10 P`
+    /// and `N_c - N_c^0` panels, on the state after the change (`state`
+    /// timeline) and the step of its upper end (`step` timeline). The
+    /// marker's colour is the recorded cause's: `CHANGE_CAUSE_CONTINUOUS` a
+    /// point change, any other (a fold, an unstable successor, ..., or
+    /// unspecified) a jump.
+    fn log_change(&self, c: &msg::ContactChange) -> Result<(), RecordError> {
+        self.rec.set_time_sequence("state", c.to_state_index as i64);
+        if let Some(u) = &c.upper {
+            self.rec.set_time_sequence("step", u.step as i64);
+        }
+        let kind = if c.cause == msg::ChangeCause::Continuous as i32 {
+            "point"
+        } else {
+            "jump"
+        };
+        let text = format!(
+            "contact change {} ({kind}, cause {}) between states {} and {}: +{} -{} contacts, P* in [{:.6e}, {:.6e}], max displacement {:.3e}",
+            c.change_index,
+            msg::ChangeCause::try_from(c.cause).map_or("unknown", |k| k.as_str_name()),
+            c.from_state_index,
+            c.to_state_index,
+            c.added_i.len(),
+            c.removed_i.len(),
+            c.lower.as_ref().map_or(f64::NAN, |s| s.pressure),
+            c.upper.as_ref().map_or(f64::NAN, |s| s.pressure),
+            c.max_nonaffine_displacement
+        );
+        self.rec
+            .log("log", &rerun::TextLog::new(text))
+            .map_err(rerr)?;
+        let p_star = if c.pressure_star > 0.0 {
+            c.pressure_star
+        } else {
+            c.lower.as_ref().map_or(f64::NAN, |s| s.pressure)
+        };
+        if p_star > 0.0 {
+            self.scalar(&format!("log10_P/{kind}_change"), p_star.log10())?;
+        }
+        if let Some(u) = &c.upper {
+            self.scalar(
+                &format!("excess_contacts/{kind}_change"),
+                f64::from(u.excess_contacts),
+            )?;
+        }
+        // Back on the last state drawn, for whatever belongs to it.
+        if let Some((k, _, _)) = &self.last {
+            self.at_state(*k);
+        }
+        Ok(())
     }
 }
 
@@ -378,6 +410,8 @@ impl Sink for RerunSink {
                     .map_err(rerr)?;
             }
             Message::Step(s) => {
+                // A step is no accepted state: off the state timeline.
+                self.rec.disable_timeline("state");
                 self.rec.set_time_sequence("step", s.step as i64);
                 if s.pressure > 0.0 {
                     self.rec
@@ -392,29 +426,12 @@ impl Sink for RerunSink {
             // switched state's are in the recording, not on it).
             Message::State(s) if s.phase == msg::Phase::Ladder as i32 => self.log_state(s)?,
             Message::Moduli(m) if m.phase == msg::Phase::Ladder as i32 => {
+                self.at_state(m.state_index);
                 self.scalar("G", m.g)?;
                 self.scalar("B", m.bulk)?;
             }
             Message::Displacement(m) => self.log_displacement(m)?,
-            Message::Change(c) => {
-                let text = format!(
-                    "contact change {} between states {} and {}: +{} -{} contacts, P* in [{:.6e}, {:.6e}], max displacement {:.3e}",
-                    c.change_index,
-                    c.from_state_index,
-                    c.to_state_index,
-                    c.added_i.len(),
-                    c.removed_i.len(),
-                    c.lower.as_ref().map_or(f64::NAN, |s| s.pressure),
-                    c.upper.as_ref().map_or(f64::NAN, |s| s.pressure),
-                    c.max_nonaffine_displacement
-                );
-                self.rec
-                    .log("log", &rerun::TextLog::new(text))
-                    .map_err(rerr)?;
-                if c.pressure_star > 0.0 {
-                    self.scalar("log10_P/event", c.pressure_star.log10())?;
-                }
-            }
+            Message::Change(c) => self.log_change(c)?,
             Message::End(e) => {
                 let text = format!(
                     "run end: status {}, {} states, {} changes {}",
