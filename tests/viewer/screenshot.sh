@@ -1,10 +1,15 @@
 #!/usr/bin/env bash
 # A screenshot of a jamrec recording in the Rerun web viewer, as a person
-# would see it, checked for the packing's particles.
+# would see it, checked by check_png.py: the packing's particles, the
+# picture periodic inside the cell's frame (strips along opposite edges
+# match), every series panel drawn (log10 lambda_min included) and the
+# contact changes marked.
 #
 #   tests/viewer/screenshot.sh [RUN.rrd]
 #
-# Without an argument it records a small run first (jamrec run --rerun-save).
+# Without an argument it records a small run first (jamrec run --rerun-save:
+# N = 32, P from 1e-6 to 1e-2, 13 states and 18 changes, both kinds).
+# jamrec is $JAMREC_BIN, by default $CARGO_TARGET_DIR/release/jamrec.
 # Serves the .rrd with `rerun --serve-web` on 127.0.0.1 (free ports), opens the
 # viewer in headless Chromium (Debian's, installed with apt-get if missing)
 # driven by playwright-core (npm, installed into a cache dir), writes
@@ -53,7 +58,7 @@ if [ $# -ge 1 ]; then
     rrd="$1"
 else
     rrd="$work/run.rrd"
-    "$jamrec" run --n 32 --p-min 1e-6 --p-max 1e-4 --per-decade 2 --quiet --no-timings \
+    "$jamrec" run --n 32 --p-min 1e-6 --p-max 1e-2 --per-decade 3 --quiet --no-timings \
         --out "$work/out" --rerun-save "$rrd" >/dev/null
 fi
 test -s "$rrd"
@@ -92,7 +97,7 @@ status=0
 NODE_PATH="$node_dir/node_modules" JAMREC_SHOT_SECS="${JAMREC_SHOT_SECS:-$((left - 15))}" \
     timeout --kill-after=5 "$left" node "$here/shot.js" "$url" "$out" "$venv/bin/python" "$here/check_png.py" || status=$?
 if [ "$status" -ne 0 ]; then
-    echo "screenshot.sh: the viewer did not show the packing (exit $status); last screenshot: $out" >&2
+    echo "screenshot.sh: the viewer's picture failed the check (exit $status); last screenshot: $out" >&2
     tail -20 "$work/rerun.log" >&2
     exit 1
 fi

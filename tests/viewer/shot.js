@@ -4,8 +4,11 @@
 //   node shot.js URL OUT.png CHECK_CMD... 
 //
 // Every 2 s a screenshot goes to OUT.png and CHECK_CMD OUT.png runs (exit 0:
-// the packing is on screen); stops at the first success, or fails after
-// JAMREC_SHOT_SECS (default 120) seconds. Chromium is Debian's
+// the packing, periodic in its frame, and the series are on screen); stops
+// once two consecutive checks pass with the same numbers (the viewer has
+// taken in the whole recording: while it streams in, the plots grow and the
+// time cursor follows), or fails after JAMREC_SHOT_SECS (default 120)
+// seconds. Chromium is Debian's
 // (CHROMIUM, default /usr/bin/chromium), driven by playwright-core.
 'use strict';
 const { chromium } = require('playwright-core');
@@ -37,13 +40,16 @@ const budgetMs = 1000 * Number(process.env.JAMREC_SHOT_SECS || 120);
     page.on('pageerror', (e) => console.log(`page error: ${e.message}`));
     const start = Date.now();
     await page.goto(url, { waitUntil: 'load', timeout: budgetMs });
+    let previous = null;
     while (Date.now() - start < budgetMs) {
       await page.waitForTimeout(2000);
       await page.screenshot({ path: out });
       const r = spawnSync(check[0], [...check.slice(1), out], { encoding: 'utf8' });
       const secs = ((Date.now() - start) / 1000).toFixed(1);
-      console.log(`${secs} s: ${(r.stdout || '').trim()}${r.stderr ? ' ' + r.stderr.trim() : ''}`);
-      if (r.status === 0) { ok = true; break; }
+      const said = (r.stdout || '').trim();
+      console.log(`${secs} s: ${said}${r.stderr ? ' ' + r.stderr.trim() : ''}`);
+      if (r.status === 0 && said === previous) { ok = true; break; }
+      previous = r.status === 0 ? said : null;
     }
   } finally {
     await browser.close();
