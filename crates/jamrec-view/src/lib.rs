@@ -52,7 +52,6 @@
 //! markers, and selects the `state` timeline, so the panels show the whole
 //! run state by state; the `step` timeline keeps the full detail.
 
-
 mod blueprint;
 mod periodic;
 mod scene;
