@@ -86,7 +86,7 @@ impl FamilyColumns {
             // protocol never reaches them: they are kept out of the fits.
             if s.pressure.is_finite()
                 && s.pressure > 0.0
-                && !(s.bulk < 0.0)
+                && (s.bulk.is_nan() || s.bulk >= 0.0)
                 && s.g.is_finite()
                 && s.g_affine.is_finite()
                 && s.g_nonaffine.is_finite()
