@@ -24,18 +24,9 @@
 use super::Backbone;
 use super::balance::contact_balance;
 use super::hessian::{HessianError, PinnedFactor};
-use super::newton::{NewtonParams, NewtonReport, NewtonStatus};
+use super::newton::{NewtonParams, NewtonReport, NewtonStatus, merit};
 use crate::energy::{ForceField, network_contacts, network_forces};
 use crate::space::{Packing, Vector};
-
-fn merit<const D: usize>(forces: &[Vector<D>], rattler: &[bool]) -> f64 {
-    forces
-        .iter()
-        .zip(rattler)
-        .filter(|(_, r)| !**r)
-        .map(|(f, _)| f.norm_squared())
-        .sum()
-}
 
 /// Runs Newton's method on `packing` in place, on `network` (sorted pairs
 /// of non-rattlers) with the continued energy; `rattler` is the mask of

@@ -100,7 +100,8 @@ pub struct NewtonReport {
     pub balance: ForceBalance,
 }
 
-fn merit<const D: usize>(forces: &[Vector<D>], rattler: &[bool]) -> f64 {
+/// Newton's merit function: the squared net force over the non-rattlers.
+pub(super) fn merit<const D: usize>(forces: &[Vector<D>], rattler: &[bool]) -> f64 {
     forces
         .iter()
         .zip(rattler)

@@ -67,6 +67,22 @@ fn dot<const D: usize>(a: &[Vector<D>], b: &[Vector<D>]) -> f64 {
     a.iter().zip(b).map(|(a, b)| a.dot(b)).sum()
 }
 
+/// A deterministic start for the eigensolvers, with components on every
+/// backbone degree of freedom (zero on rattlers), translations projected out.
+fn start_vector<const D: usize>(bb: &Backbone<D>) -> Vec<Vector<D>> {
+    let mut v: Vec<Vector<D>> = (0..bb.n_particles())
+        .map(|p| {
+            if bb.rattler[p] {
+                Vector::<D>::zeros()
+            } else {
+                Vector::<D>::from_fn(|a, _| ((p * D + a) as f64 * 0.618_033_988_75).fract() - 0.5)
+            }
+        })
+        .collect();
+    project_out_translations(&mut v, &bb.rattler);
+    v
+}
+
 /// The lowest non-trivial eigenvalue of the backbone Hessian and its mode,
 /// by inverse iteration (at most `max_iterations`, stopping when the
 /// Rayleigh quotient changes by less than `rel_tol` relative). Returns
@@ -78,18 +94,7 @@ pub fn lowest_eigenvalue<const D: usize>(
     max_iterations: u32,
     rel_tol: f64,
 ) -> (f64, Vec<Vector<D>>, u32) {
-    let n = bb.n_particles();
-    // A deterministic start with components on every backbone degree of freedom.
-    let mut v: Vec<Vector<D>> = (0..n)
-        .map(|p| {
-            if bb.rattler[p] {
-                Vector::<D>::zeros()
-            } else {
-                Vector::<D>::from_fn(|a, _| ((p * D + a) as f64 * 0.618_033_988_75).fract() - 0.5)
-            }
-        })
-        .collect();
-    project_out_translations(&mut v, &bb.rattler);
+    let mut v = start_vector(bb);
     let mut lambda = f64::NAN;
     let mut it = 0;
     while it < max_iterations {
@@ -130,17 +135,7 @@ pub fn largest_eigenvalue<const D: usize>(
     max_iterations: u32,
     rel_tol: f64,
 ) -> f64 {
-    let n = bb.n_particles();
-    let mut v: Vec<Vector<D>> = (0..n)
-        .map(|p| {
-            if bb.rattler[p] {
-                Vector::<D>::zeros()
-            } else {
-                Vector::<D>::from_fn(|a, _| ((p * D + a) as f64 * 0.618_033_988_75).fract() - 0.5)
-            }
-        })
-        .collect();
-    project_out_translations(&mut v, &bb.rattler);
+    let mut v = start_vector(bb);
     let mut lambda = f64::NAN;
     for _ in 0..max_iterations {
         let norm = dot(&v, &v).sqrt();

@@ -744,7 +744,8 @@ fn successor<const D: usize>(
     target: f64,
     dphi: f64,
 ) -> Result<Successor<D>, ProtocolError> {
-    let mut trial = if super::encode::is_converged(past) && ctx.bracket_network(past) != *net_a {
+    let net_past = ctx.bracket_network(past);
+    let mut trial = if super::encode::is_converged(past) && net_past != *net_a {
         // A step without a minimization still counts as one (every step
         // message does, also in a resumed run's tally).
         ctx.counters.minimizations += 1;
@@ -753,7 +754,6 @@ fn successor<const D: usize>(
         t
     } else {
         let mut q = past.packing.clone();
-        let net_past = ctx.bracket_network(past);
         ctx.counters.minimizations += 1;
         let r = ctx.newton_fixed(&mut q, &net_past, &past.obs.rattler);
         let mut t = RelaxedState::measure(q, newton_report(r.status), &mut ctx.field);
