@@ -72,7 +72,8 @@ pub fn soft_spots<const D: usize>(
                 obs,
                 &bb,
                 &family_tangent(packing, &bb, &f).nonaffine,
-            ),
+            )
+            .0,
         ),
         Err(_) => (f64::NAN, (f64::INFINITY, 0, 0, f64::NAN)),
     };
@@ -95,6 +96,9 @@ pub fn soft_spots<const D: usize>(
 pub struct NextEvent<const D: usize> {
     /// As [`SoftSpots::next_event`]: `(d ln phi, i, j, P there)`.
     pub event: (f64, u32, u32, f64),
+    /// The bulk modulus `B = dP/d ln phi` along the family, from the same
+    /// tangent.
+    pub bulk: f64,
     /// The non-affine response `u` per unit isotropic strain (zero on
     /// rattlers): along the family `dx/d ln phi = -(x + u) / d`.
     pub nonaffine: Vec<crate::space::Vector<D>>,
@@ -111,23 +115,25 @@ pub fn next_event<const D: usize>(
     let bb = Backbone::new(obs, packing.sim_box.volume());
     let f = PinnedFactor::new(&bb).ok()?;
     let tangent = family_tangent(packing, &bb, &f);
-    let event = predict_event(packing, field, obs, &bb, &tangent.nonaffine);
+    let (event, bulk) = predict_event(packing, field, obs, &bb, &tangent.nonaffine);
     Some(NextEvent {
         event,
+        bulk,
         nonaffine: tangent.nonaffine,
     })
 }
 
 /// The first root of the linearised event functions along the tangent (see
 /// [`SoftSpots::next_event`]): `dr_ij / d ln phi = -(r + n . (u_i - u_j)) / d`
-/// with `u` the non-affine response per unit strain (zero on rattlers).
+/// with `u` the non-affine response per unit strain (zero on rattlers); and
+/// the family's bulk modulus `B`.
 fn predict_event<const D: usize>(
     packing: &Packing<D>,
     field: &mut ForceField<D>,
     obs: &Observables<D>,
     bb: &Backbone<D>,
     u: &[crate::space::Vector<D>],
-) -> (f64, u32, u32, f64) {
+) -> ((f64, u32, u32, f64), f64) {
     let d = D as f64;
     // B = (1/(d^2 V)) [sum (r^2 U'' + r U') + Xi_B . u] + P, with u = -M^+ Xi_B.
     let (_, xib) = bb.mixed_derivatives();
@@ -165,5 +171,5 @@ fn predict_event<const D: usize>(
             best = (x, i.min(j), i.max(j));
         }
     }
-    (best.0, best.1, best.2, obs.pressure + bulk * best.0)
+    ((best.0, best.1, best.2, obs.pressure + bulk * best.0), bulk)
 }

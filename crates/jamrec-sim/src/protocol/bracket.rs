@@ -13,17 +13,15 @@
 //! From an unjammed lower end (P = 0, after a collapse) P gives no
 //! midpoint: the re-jamming is bisected in phi ([`bisect_in_phi`]), in both
 //! protocols, until the upper end's P is `bracket_rel_width` times the
-//! interval's upper target. The Newton protocol locates every other change in phi along
-//! the lower end's family ([`refine_in_phi`]).
+//! interval's upper target. The Newton protocol locates every other change
+//! on its path, in phi along the lower end's family ([`super::walk`]).
 
 use std::time::Instant;
 
 use super::compress::{SearchOutcome, TargetSearch, predicted_dphi, reach_target, secant};
 use super::context::Context;
 use super::encode::{StateLabel, displacements, flat, max_norm, max_norm_backbone};
-use super::refine::{
-    Cause, Event, Refinement, bisect_in_phi, classify_event, escape, refine_in_phi,
-};
+use super::refine::{Cause, Event, Refinement, bisect_in_phi, classify_event};
 use super::state::LabeledState;
 use super::{ProtocolError, ProtocolMode};
 use crate::msg;
@@ -34,7 +32,9 @@ use crate::msg;
 pub const P_JUMP_MIN: f64 = 1e-6;
 
 /// Brackets every change between ladder states `lo` (index `from`) and `hi`
-/// (index `to`) and emits one `ContactChange` per change. Returns how many.
+/// (index `to`) and emits one `ContactChange` per change (the reference
+/// protocol; the Newton protocol locates its changes on the path,
+/// [`super::walk`]). Returns how many.
 pub fn bracket_interval<const D: usize>(
     ctx: &mut Context<'_, D>,
     lo: &LabeledState<D>,
@@ -45,156 +45,129 @@ pub fn bracket_interval<const D: usize>(
 ) -> Result<u64, ProtocolError> {
     let t0 = Instant::now();
     let width = ctx.params.protocol.bracket_rel_width;
-    let newton = ctx.params.protocol.mode == ProtocolMode::Newton;
     let goal = ctx.bracket_network(&hi.state);
     let mut start = lo.clone();
     let mut found = 0u64;
-    // The network before the last change and the phi it was located at.
-    let mut last: Option<(crate::energy::ContactNetwork, f64)> = None;
     while ctx.bracket_network(&start.state) != goal
         && found < u64::from(ctx.params.protocol.max_changes_per_interval)
     {
         let net_a = ctx.bracket_network(&start.state);
-        // The Newton protocol goes straight to the location in phi, from the
-        // state along its family, and steps past it where that ping-pongs
-        // (below).
-        // From an unjammed state (after a collapse; in the Newton protocol
-        // also one whose contacts carry forces at the rounding level) there
-        // is neither: both protocols bisect in phi to the re-jamming point.
-        let unjammed = net_a.is_empty();
-        let in_p = !newton && !unjammed;
-        let (mut cut, refined) = if unjammed {
-            let mut cut = Cut::new(start.clone(), hi.clone());
-            // Resolved to the bracket's relative width of the interval's
-            // pressure scale (its upper ladder target).
-            let (steps, capped) = bisect_in_phi(
-                ctx,
-                &mut cut.a,
-                &mut cut.b,
-                *change_index as u32,
-                width * hi.target,
-            )?;
-            cut.steps = steps;
-            record_cut(&mut cut);
-            let refined = Refinement {
-                capped,
-                ..Refinement::default()
-            };
-            (cut, refined)
-        } else if newton {
-            let mut cut = Cut::new(start.clone(), hi.clone());
-            let mut refined = refine_in_phi(ctx, &mut cut.a, &mut cut.b, *change_index as u32)?;
-            // Ping-pong: the change found undoes the last one at the same phi
-            // (a contact opened and the family without it closes the gap at
-            // once, or the reverse). Neither family continues past this phi:
-            // an instability. FIRE decides where the packing goes from a
-            // finite step past it.
-            let undoes_last = last.as_ref().is_some_and(|(net, phi)| {
-                ctx.bracket_network(&cut.b.state) == *net
-                    && (cut.b.state.phi() - phi).abs() <= 64.0 * f64::EPSILON * phi
-            });
-            if undoes_last {
-                let before = last.as_ref().map(|l| l.0.clone()).unwrap_or_default();
-                cut = Cut::new(start.clone(), hi.clone());
-                let (upper, steps) = escape(
-                    ctx,
-                    &start,
-                    hi,
-                    *change_index as u32,
-                    &|net| *net != net_a && *net != before,
-                    false,
-                )?;
-                cut.steps = steps;
-                if let Some(u) = upper {
-                    cut.b = u;
-                    refined.escaped = true;
-                }
-                refined.escape_tries += steps;
-                // Neither family continues past this phi.
-                refined.cause = Cause::UnstableSuccessor;
-                cut.ended_on_jump = true;
-                record_cut(&mut cut);
-            }
-            (cut, refined)
+        // From an unjammed state (after a collapse) there is no pressure to
+        // bisect in: bisect in phi to the re-jamming point.
+        let cut = if net_a.is_empty() {
+            rejamming_cut(ctx, &start, hi, *change_index as u32, width * hi.target)?
         } else {
-            let cut = bisect_in_p(ctx, &start, hi, &net_a, *change_index as u32, width)?;
-            (cut, Refinement::default())
+            bisect_in_p(ctx, &start, hi, &net_a, *change_index as u32, width)?
         };
-        let (a, b) = (&cut.a, &cut.b);
-        // The cap, not the width or a jump, ended the bisection.
-        let mut step_cap = in_p
-            && !cut.ended_on_jump
-            && (b.state.pressure() - a.state.pressure()) / a.state.pressure() > width;
-        let mut steps = cut.steps;
-        if unjammed {
-            step_cap = refined.capped;
-        } else if !in_p {
-            step_cap = refined.capped;
-            steps += refined.steps;
-            cut.hist_w.extend_from_slice(&refined.p_widths);
-            cut.hist_phi.extend_from_slice(&refined.phi_widths);
-            cut.hist_d.extend_from_slice(&refined.displacements);
-        }
-        // A few ulps of phi apart, P still differs by far more than its
-        // rounding (about 1e-9 relative at onset): an instability.
-        let p_jump = (b.state.pressure() - a.state.pressure()).abs() / a.state.pressure();
-        let event = if cut.ended_on_jump
-            || (!in_p && !unjammed && !refined.capped && p_jump > P_JUMP_MIN)
-        {
+        found += 1;
+        let truncated = found >= u64::from(ctx.params.protocol.max_changes_per_interval)
+            && ctx.bracket_network(&cut.b.state) != goal;
+        let change = change_message(
+            ctx,
+            &cut,
+            &Refinement::default(),
+            (from, to, *change_index),
+            truncated,
+        );
+        ctx.emit(change)?;
+        *change_index += 1;
+        start = cut.b;
+    }
+    ctx.counters.bracket_time += t0.elapsed();
+    Ok(found)
+}
+
+/// The re-jamming after a collapse, from `lo` (unjammed) towards `hi`
+/// (jammed): bisected in phi ([`bisect_in_phi`]) to `p_resolved`.
+pub fn rejamming_cut<const D: usize>(
+    ctx: &mut Context<'_, D>,
+    lo: &LabeledState<D>,
+    hi: &LabeledState<D>,
+    change: u32,
+    p_resolved: f64,
+) -> Result<Cut<D>, ProtocolError> {
+    let mut cut = Cut::new(lo.clone(), hi.clone());
+    let (steps, capped) = bisect_in_phi(ctx, &mut cut.a, &mut cut.b, change, p_resolved)?;
+    cut.steps = steps;
+    cut.capped = capped;
+    record_cut(&mut cut);
+    Ok(cut)
+}
+
+/// The `ContactChange` of the change bracketed by `cut` (narrowed in phi
+/// by `refined` in the Newton protocol), labelled `(from, to, index)`; its
+/// `to_state_index` may be set later by the caller.
+pub fn change_message<const D: usize>(
+    ctx: &mut Context<'_, D>,
+    cut: &Cut<D>,
+    refined: &Refinement,
+    (from, to, index): (u64, u64, u64),
+    truncated: bool,
+) -> msg::ContactChange {
+    let newton = ctx.params.protocol.mode == ProtocolMode::Newton;
+    let width = ctx.params.protocol.bracket_rel_width;
+    let (a, b) = (&cut.a, &cut.b);
+    let net_a = ctx.bracket_network(&a.state);
+    let net_b = ctx.bracket_network(&b.state);
+    let unjammed = net_a.is_empty();
+    let in_p = !newton && !unjammed;
+    // The cap, not the width or a jump, ended the bisection.
+    let step_cap = if in_p {
+        !cut.ended_on_jump && (b.state.pressure() - a.state.pressure()) / a.state.pressure() > width
+    } else {
+        cut.capped || refined.capped
+    };
+    let mut hist = (cut.hist_w.clone(), cut.hist_d.clone(), cut.hist_phi.clone());
+    hist.0.extend_from_slice(&refined.p_widths);
+    hist.1.extend_from_slice(&refined.displacements);
+    hist.2.extend_from_slice(&refined.phi_widths);
+    // A few ulps of phi apart, P still differs by far more than its
+    // rounding (about 1e-9 relative at onset): an instability.
+    let p_jump = (b.state.pressure() - a.state.pressure()).abs() / a.state.pressure();
+    let event =
+        if cut.ended_on_jump || (!in_p && !unjammed && !refined.capped && p_jump > P_JUMP_MIN) {
             msg::ChangeEvent::Instability
         } else {
-            match classify_event(&net_a, &ctx.bracket_network(&b.state)) {
+            match classify_event(&net_a, &net_b) {
                 Event::ContactFormed(..) => msg::ChangeEvent::ContactFormed,
                 Event::ContactOpened(..) => msg::ChangeEvent::ContactOpened,
                 Event::Other => msg::ChangeEvent::Rearrangement,
             }
         };
-        // The mechanical cause: from the ends when one is unjammed, else as
-        // the refinement met it (not judged by the reference's bisection).
-        let cause = if ctx.bracket_network(&a.state).is_empty() {
-            Cause::Rejamming
-        } else if ctx.bracket_network(&b.state).is_empty() {
-            Cause::Collapse
-        } else {
-            refined.cause
-        };
-        let mechanics = Mechanics {
-            cause: match cause {
-                Cause::Unspecified => msg::ChangeCause::Unspecified,
-                Cause::Continuous => msg::ChangeCause::Continuous,
-                Cause::Fold => msg::ChangeCause::Fold,
-                Cause::UnstableSuccessor => msg::ChangeCause::UnstableSuccessor,
-                Cause::Collapse => msg::ChangeCause::Collapse,
-                Cause::Rejamming => msg::ChangeCause::Rejamming,
-                Cause::Relaxed => msg::ChangeCause::Relaxed,
-                Cause::Coexisting => msg::ChangeCause::Coexisting,
-            },
-            escaped: refined.escaped,
-            restarts: refined.restarts,
-            escape_tries: refined.escape_tries,
-        };
-        found += 1;
-        let truncated = found >= u64::from(ctx.params.protocol.max_changes_per_interval)
-            && ctx.bracket_network(&b.state) != goal;
-        emit_change(
-            ctx,
-            a,
-            b,
-            from,
-            to,
-            *change_index,
-            steps,
-            (cut.hist_w, cut.hist_d, cut.hist_phi),
-            (step_cap, truncated),
-            (event, refined.steps),
-            mechanics,
-        )?;
-        *change_index += 1;
-        last = Some((net_a, b.state.phi()));
-        start = cut.b;
-    }
-    ctx.counters.bracket_time += t0.elapsed();
-    Ok(found)
+    // The mechanical cause: from the ends when one is unjammed, else as
+    // the refinement met it (not judged by the reference's bisection).
+    let cause = if unjammed {
+        Cause::Rejamming
+    } else if net_b.is_empty() {
+        Cause::Collapse
+    } else {
+        refined.cause
+    };
+    let mechanics = Mechanics {
+        cause: match cause {
+            Cause::Unspecified => msg::ChangeCause::Unspecified,
+            Cause::Continuous => msg::ChangeCause::Continuous,
+            Cause::Fold => msg::ChangeCause::Fold,
+            Cause::UnstableSuccessor => msg::ChangeCause::UnstableSuccessor,
+            Cause::Collapse => msg::ChangeCause::Collapse,
+            Cause::Rejamming => msg::ChangeCause::Rejamming,
+            Cause::Relaxed => msg::ChangeCause::Relaxed,
+        },
+        escaped: refined.escaped,
+        restarts: refined.restarts,
+        escape_tries: refined.escape_tries,
+    };
+    build_change(
+        ctx,
+        a,
+        b,
+        (from, to, index),
+        cut.steps + refined.steps,
+        hist,
+        (step_cap, truncated),
+        (event, refined.steps),
+        mechanics,
+    )
 }
 
 /// How a change came about mechanically (format 1.3).
@@ -206,23 +179,28 @@ struct Mechanics {
 }
 
 /// A bracket `[a, b]` of one change and how it was narrowed.
-struct Cut<const D: usize> {
-    a: LabeledState<D>,
-    b: LabeledState<D>,
+pub struct Cut<const D: usize> {
+    /// The lower end.
+    pub a: LabeledState<D>,
+    /// The upper end.
+    pub b: LabeledState<D>,
     steps: u32,
     ended_on_jump: bool,
+    capped: bool,
     hist_w: Vec<f64>,
     hist_d: Vec<f64>,
     hist_phi: Vec<f64>,
 }
 
 impl<const D: usize> Cut<D> {
-    fn new(a: LabeledState<D>, b: LabeledState<D>) -> Self {
+    /// A bracket not yet narrowed.
+    pub fn new(a: LabeledState<D>, b: LabeledState<D>) -> Self {
         Self {
             a,
             b,
             steps: 0,
             ended_on_jump: false,
+            capped: false,
             hist_w: Vec::new(),
             hist_d: Vec::new(),
             hist_phi: Vec::new(),
@@ -326,19 +304,17 @@ fn bisect_in_p<const D: usize>(
 }
 
 #[allow(clippy::too_many_arguments)]
-fn emit_change<const D: usize>(
+fn build_change<const D: usize>(
     ctx: &mut Context<'_, D>,
     a: &LabeledState<D>,
     b: &LabeledState<D>,
-    from: u64,
-    to: u64,
-    index: u64,
+    (from, to, index): (u64, u64, u64),
     steps: u32,
     history: (Vec<f64>, Vec<f64>, Vec<f64>),
     (bracket_step_cap, interval_truncated): (bool, bool),
     (event, refine_steps): (msg::ChangeEvent, u32),
     mut mechanics: Mechanics,
-) -> Result<(), ProtocolError> {
+) -> msg::ContactChange {
     let label = |x: &LabeledState<D>| StateLabel {
         state_index: from,
         step: x.step,
@@ -377,9 +353,7 @@ fn emit_change<const D: usize>(
     // pressure control the packing leaves it at its pressure maximum.
     if matches!(
         mechanics.cause,
-        msg::ChangeCause::UnstableSuccessor
-            | msg::ChangeCause::Relaxed
-            | msg::ChangeCause::Coexisting
+        msg::ChangeCause::UnstableSuccessor | msg::ChangeCause::Relaxed
     ) && lower_moduli.bulk < 0.0
         && lower_moduli.solver == msg::Solver::SparseCholesky as i32
     {
@@ -418,7 +392,7 @@ fn emit_change<const D: usize>(
         }
         None => (None, None, 0, 0),
     };
-    let change = msg::ContactChange {
+    msg::ContactChange {
         change_index: index,
         from_state_index: from,
         to_state_index: to,
@@ -454,6 +428,5 @@ fn emit_change<const D: usize>(
         escaped: mechanics.escaped,
         restarts: mechanics.restarts,
         escape_tries: mechanics.escape_tries,
-    };
-    ctx.emit(change)
+    }
 }

@@ -260,7 +260,7 @@ fn bulk_step<const D: usize>(
 /// linear interpolation of `P(phi)` meets the middle of the acceptance window,
 /// kept inside 5 % .. 95 % of the bracket so it shrinks every step (a bracket
 /// across a jump of `P` then still closes onto the jump).
-fn regula_falsi<const D: usize>(
+pub(super) fn regula_falsi<const D: usize>(
     below: &RelaxedState<D>,
     over: (f64, f64),
     target: f64,

@@ -2,14 +2,15 @@
 //! (outside a trajectory): the refinement of [`super::refine`] run from a
 //! given packing towards a given packing fraction.
 //!
-//! It is what the Newton protocol does between two ladder states, offered
+//! It is what the Newton protocol does on its way to a ladder target, offered
 //! for a packing the caller built (a crystal whose gap-closing phi is known
 //! in closed form, a state read from a recording). The messages the
 //! refinement emits are counted, not kept.
 
 use super::context::{Context, Counters};
-use super::refine::{Refinement, refine_in_phi};
+use super::refine::{Refinement, family_trial, refine_in_phi};
 use super::state::LabeledState;
+use super::walk::upper_bound;
 use super::{InvalidParams, ProtocolError, ProtocolMode, RelaxedState, RunParams};
 use crate::energy::{ForceField, PowerLaw};
 use crate::record::NullSink;
@@ -29,10 +30,11 @@ pub struct LocatedChange<const D: usize> {
 }
 
 /// Relaxes `packing` (Newton's method, FIRE if needed) with `params`'
-/// potential and protocol settings, relaxes it compressed affinely to
-/// `phi_max`, and when the two networks differ locates the first change
-/// between them to [`super::refine::REFINE_ULPS`] ulps of phi. `Ok(None)`:
-/// the network at `phi_max` is the starting one.
+/// potential and protocol settings, continues its family to `phi_max` (as
+/// the Newton protocol's walk does, [`super::walk`]), and when that is not
+/// a stable state of the starting network locates the family's first event
+/// below it to [`super::refine::REFINE_ULPS`] ulps of phi. `Ok(None)`: the
+/// family is stable on the starting network up to `phi_max`.
 ///
 /// # Errors
 /// [`ProtocolError::InvalidParams`] for a `params` that does not validate,
@@ -74,20 +76,23 @@ pub fn locate_change<const D: usize>(
         counters: Counters::default(),
     };
     let lower = ctx.relax(packing, true)?;
-    let mut compressed = lower.packing.clone();
-    compressed.scale_to_phi(phi_max);
-    let upper = ctx.relax(compressed, true)?;
-    if ctx.bracket_network(&upper) == ctx.bracket_network(&lower) {
+    let band = crate::energy::band_pairs(&lower.packing, &mut ctx.field, &lower.obs.rattler);
+    let next = crate::elastic::next_event(&lower.packing, &mut ctx.field, &lower.obs);
+    ctx.counters.factorizations += 1;
+    // The family's state at `phi_max` (as the walk's trial there).
+    let t = family_trial(&mut ctx, &lower, next.as_ref(), phi_max, &band);
+    let trial = t.trial;
+    if t.on_a {
         return Ok(None);
     }
-    let label = |trial: RelaxedState<D>| LabeledState {
-        state: trial,
+    let mut a = LabeledState {
+        state: lower,
         target: 0.0,
         step: 0,
     };
-    let (mut a, mut b) = (label(lower), label(upper));
-    let refinement = refine_in_phi(&mut ctx, &mut a, &mut b, 0)?;
-    Ok(Some(LocatedChange {
+    let upper = upper_bound(&ctx, &a.state, trial, 0.0, phi_max);
+    let (refinement, located) = refine_in_phi(&mut ctx, &mut a, upper, 0)?;
+    Ok(located.map(|b| LocatedChange {
         lower: a.state,
         upper: b.state,
         refinement,

@@ -15,6 +15,7 @@ mod resume;
 mod run;
 mod settings;
 mod state;
+mod walk;
 
 pub use context::Counters;
 pub use encode::packing_from_state;

@@ -1,12 +1,11 @@
 //! Locating a contact change in phi to a few ulps (Newton mode, PHYSICS.md 9).
 //!
-//! The bisection in target pressure ([`super::bracket`]) isolates one change
-//! between states `a` (network `N_a`) and `b` (another network) whose
-//! pressures are `bracket_rel_width` apart. This narrows `[phi_a, phi_b]`
-//! further, with a converged state at every trial, until the two states are
-//! at most [`REFINE_ULPS`] ulps of phi apart. Events are roots of event
-//! functions on `a`'s family, never the places where Newton gives up
-//! (issue 18 item 3):
+//! The walk to a ladder target ([`super::walk`]) met a trial above the state
+//! `a` (network `N_a`) that is not a stable state of `a`'s family: the
+//! [`Upper`] bound. This narrows `[phi_a, phi_hi]`, with a converged state at
+//! every trial, until the two ends are at most [`REFINE_ULPS`] ulps of phi
+//! apart, and crosses the event. Events are roots of event functions on
+//! `a`'s family, never the places where Newton gives up (issue 18 item 3):
 //! - a trial at `phi` starts from `a`'s state compressed along its family
 //!   tangent to `phi`, and Newton's method runs on `N_a` *with the continued
 //!   energy* ([`crate::elastic::newton_fixed`]: a stretched network contact
@@ -36,14 +35,18 @@
 //!   hold the packing, the state at the upper bound is relaxed in full (FIRE,
 //!   then Newton) from `a` and the change is a jump with cause
 //!   `UnstableSuccessor` (if FIRE stops on the saddle past the event,
-//!   [`escape`] steps on until it leaves);
+//!   [`escape`] steps on until it leaves). A relaxed state onto another
+//!   network with P and the backbone continuous ([`CONTINUOUS_MOVE`]) is a
+//!   continuation after all;
 //! - when Newton found no state of `a`'s family at the upper bound (it met a
 //!   Hessian that is not positive definite, or converged on the unstable
 //!   branch), the family ended below it: a fold (cause `Fold`). Every
 //!   relaxation past it starts from `a`'s state pushed along the soft mode,
 //!   the way the family was moving ([`crate::elastic::fold_push`]). If FIRE
 //!   finds `N_a` again there, the search goes on above it, the trials
-//!   galloping up from `a` (8 ulps, 16 times more per trial);
+//!   galloping up from `a` (8 ulps, 16 times more per trial); if that
+//!   happens at the walk's own bound, nothing is known above it and the
+//!   walk goes on from there (no change);
 //! - at most [`REFINE_MAX_STEPS`] trials (reported if reached).
 //!
 //! Every trial is emitted as a compression step (phase `Bracket`, outcome
@@ -70,6 +73,11 @@ pub const AIM_ULPS: f64 = 1.5;
 pub const AIM_BELOW_TRIES: u8 = 2;
 /// Most trials of one refinement.
 pub const REFINE_MAX_STEPS: u32 = 120;
+/// Largest non-affine displacement of a backbone particle (in units of the
+/// diameters, about 1) across a change relaxed in full that still counts as
+/// a continuation: positions continuous to far below any jump (1e-3 and
+/// more) and far above their rounding (1e-15).
+pub const CONTINUOUS_MOVE: f64 = 1e-9;
 
 /// What triggered a change, judged from the two bracket ends.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -117,10 +125,6 @@ pub enum Cause {
     /// FIRE relaxed the packing past the event and Newton saw no mechanism
     /// (it stopped on a network change, a stall or its step cap).
     Relaxed,
-    /// No instability: `a`'s family continued, stable, to within a few
-    /// ulps of the upper end, another minimum at the same phi (reached by the
-    /// ladder's relaxation, not along the path).
-    Coexisting,
     /// The upper end is unjammed.
     Collapse,
     /// The lower end is unjammed.
@@ -173,7 +177,7 @@ pub const REFINE_MAX_RESTARTS: u32 = 2;
 pub fn escape<const D: usize>(
     ctx: &mut Context<'_, D>,
     from: &LabeledState<D>,
-    hi: &LabeledState<D>,
+    (phi_limit, target): (f64, f64),
     target_index: u32,
     left: &dyn Fn(&crate::energy::ContactNetwork) -> bool,
     fold: bool,
@@ -186,7 +190,7 @@ pub fn escape<const D: usize>(
     } else {
         None
     };
-    while phi0 * (1.0 + step) < hi.state.phi() {
+    while phi0 * (1.0 + step) < phi_limit {
         let phi = phi0 * (1.0 + step);
         let mut trial = ctx.relax(start_past(&from.state, phi, push.as_ref()), false)?;
         // The push's factorization counts with the first trial.
@@ -195,20 +199,12 @@ pub fn escape<const D: usize>(
         // Away means on a network `left` accepts and stable: FIRE can also
         // stop on the saddle past an instability (Newton converges there).
         let away = left(&ctx.bracket_network(&trial)) && check_stable(ctx, &mut trial);
-        emit_trial(
-            ctx,
-            &trial,
-            clock,
-            target_index,
-            hi.target,
-            phi - phi0,
-            !away,
-        )?;
+        emit_trial(ctx, &trial, clock, target_index, target, phi - phi0, !away)?;
         trials += 1;
         if away {
             let upper = LabeledState {
                 state: trial,
-                target: hi.target,
+                target,
                 step: clock,
             };
             return Ok((Some(upper), trials));
@@ -253,7 +249,10 @@ fn fold_push_of<const D: usize>(
 /// positive definite. A state without a backbone (unjammed) has nothing to
 /// be unstable. The one Cholesky factorization is counted with `trial`, so
 /// that the step message carries it and a resumed run counts the same.
-fn check_stable<const D: usize>(ctx: &mut Context<'_, D>, trial: &mut RelaxedState<D>) -> bool {
+pub(super) fn check_stable<const D: usize>(
+    ctx: &mut Context<'_, D>,
+    trial: &mut RelaxedState<D>,
+) -> bool {
     if !super::encode::is_converged(trial) {
         return false;
     }
@@ -266,26 +265,149 @@ fn check_stable<const D: usize>(ctx: &mut Context<'_, D>, trial: &mut RelaxedSta
     }
 }
 
-fn record<const D: usize>(out: &mut Refinement, a: &LabeledState<D>, b: &LabeledState<D>) {
-    out.phi_widths
-        .push((b.state.phi() - a.state.phi()) / a.state.phi());
+fn record_states<const D: usize>(out: &mut Refinement, a: &RelaxedState<D>, b: &RelaxedState<D>) {
+    out.phi_widths.push((b.phi() - a.phi()) / a.phi());
     out.p_widths
-        .push((b.state.pressure() - a.state.pressure()) / a.state.pressure());
-    let (_, nonaffine) = displacements(&a.state.packing, &b.state.packing);
+        .push((b.pressure() - a.pressure()) / a.pressure());
+    let (_, nonaffine) = displacements(&a.packing, &b.packing);
     out.displacements.push(max_norm_backbone(
         &nonaffine,
-        &a.state.obs.rattler,
-        &b.state.obs.rattler,
+        &a.obs.rattler,
+        &b.obs.rattler,
     ));
 }
 
-/// Narrows `[a, b]` in place (see the module docs).
+/// The upper bound a refinement starts from: the continuation's first
+/// trial above `a` that is not a stable state of `a`'s family
+/// ([`super::walk`]).
+#[derive(Clone, Debug)]
+pub struct Upper<const D: usize> {
+    /// Its packing fraction.
+    pub phi: f64,
+    /// The trial when Newton on `N_a` with the continued energy converged
+    /// there off `N_a` (a state of `a`'s family past its event).
+    pub past: Option<RelaxedState<D>>,
+    /// No state of `a`'s family there: Newton did not converge, or
+    /// converged on a state that is not stable (past a fold).
+    pub failed: bool,
+    /// The target label of the upper end.
+    pub target: f64,
+    /// Most packing fraction an escape past an instability steps to.
+    pub escape_limit: f64,
+}
+
+/// One trial of a family: `a` compressed to `phi` along `next`'s tangent
+/// (affinely without one), finished by Newton on `N_a` with the continued
+/// energy: a state of a's family whichever side of its first contact event
+/// it lies; one Newton could not finish lies past a fold (or its predictor
+/// was too far), recorded as such with the reason.
+pub(super) struct FamilyTrial<const D: usize> {
+    pub trial: RelaxedState<D>,
+    /// Newton converged.
+    pub converged: bool,
+    /// Converged with the physical network `N_a`.
+    pub same: bool,
+    /// A stable state of a's family: converged on `N_a` and its pinned
+    /// Hessian positive definite. Newton converges on saddles too, and
+    /// below a fold the family of `a` has an unstable branch (a Newton
+    /// state there has a pinned Hessian that is not positive definite, and
+    /// its moduli diverge with the opposite sign): such a trial lies beyond
+    /// the stable family, as a failed one does (issue 18 item 5).
+    pub on_a: bool,
+    /// The event function there, when converged.
+    pub margin: Option<f64>,
+}
+
+/// [`FamilyTrial`] of `a` at `phi`; `band` as [`crate::energy::band_pairs`]
+/// at the start of the family. When Newton from the tangent's predictor
+/// finds no stable state (near a fold the tangent diverges like
+/// `(phi* - phi)^(-1/2)`, and its predictor lands on the unstable side, where
+/// Newton meets a Hessian that is not positive definite or converges on the
+/// saddle), it is tried again from `a` compressed affinely, which starts on
+/// the stable side; both attempts count with the trial.
+pub(super) fn family_trial<const D: usize>(
+    ctx: &mut Context<'_, D>,
+    a: &RelaxedState<D>,
+    next: Option<&crate::elastic::NextEvent<D>>,
+    phi: f64,
+    band: &[(u32, u32)],
+) -> FamilyTrial<D> {
+    let first = fixed_newton_trial(ctx, a, next, phi, band);
+    if first.on_a || (first.converged && !first.same) || next.is_none() {
+        return first;
+    }
+    let mut second = fixed_newton_trial(ctx, a, None, phi, band);
+    // One minimization, two Newton runs.
+    ctx.counters.minimizations -= 1;
+    second.trial.newton_steps += first.trial.newton_steps;
+    second.trial.factorizations += first.trial.factorizations;
+    second.trial.force_evaluations += first.trial.force_evaluations;
+    if second.on_a || (second.converged && !second.same) {
+        second
+    } else {
+        FamilyTrial {
+            trial: RelaxedState {
+                newton_steps: second.trial.newton_steps,
+                factorizations: second.trial.factorizations,
+                force_evaluations: second.trial.force_evaluations,
+                ..first.trial
+            },
+            ..first
+        }
+    }
+}
+
+fn fixed_newton_trial<const D: usize>(
+    ctx: &mut Context<'_, D>,
+    a: &RelaxedState<D>,
+    next: Option<&crate::elastic::NextEvent<D>>,
+    phi: f64,
+    band: &[(u32, u32)],
+) -> FamilyTrial<D> {
+    let net_a = ctx.bracket_network(a);
+    let mut q = match next {
+        Some(e) => crate::elastic::predictor(&a.packing, &e.nonaffine, phi),
+        None => {
+            let mut q = a.packing.clone();
+            q.scale_to_phi(phi);
+            q
+        }
+    };
+    ctx.counters.minimizations += 1;
+    let r = ctx.newton_fixed(&mut q, &net_a, &a.obs.rattler);
+    crate::energy::settle_band_pairs(&mut q, &net_a, band);
+    let mut trial = RelaxedState::measure(q, newton_report(r.status), &mut ctx.field);
+    trial.newton_steps = r.steps;
+    trial.factorizations = r.factorizations;
+    trial.force_evaluations = r.force_evals;
+    trial.newton = Some(r.status);
+    let converged = r.status == NewtonStatus::Converged;
+    let margin = converged.then(|| {
+        crate::energy::event_margin(&trial.packing, &mut ctx.field, &net_a, &a.obs.rattler, band)
+            .value
+    });
+    let same = converged && ctx.bracket_network(&trial) == net_a;
+    let on_a = same && check_stable(ctx, &mut trial);
+    FamilyTrial {
+        trial,
+        converged,
+        same,
+        on_a,
+        margin,
+    }
+}
+
+/// Locates the first event of `a`'s family below `upper` (see the module
+/// docs): `a` becomes the change's lower end and the upper end is returned.
+/// `None` when the search found `a`'s family stable up to `upper` after all
+/// (Newton failed there only from the predictor of a state too far below):
+/// `a` is then its state there.
 pub fn refine_in_phi<const D: usize>(
     ctx: &mut Context<'_, D>,
     a: &mut LabeledState<D>,
-    b: &mut LabeledState<D>,
+    upper: Upper<D>,
     target_index: u32,
-) -> Result<Refinement, ProtocolError> {
+) -> Result<(Refinement, Option<LabeledState<D>>), ProtocolError> {
     let net_a = ctx.bracket_network(&a.state);
     let rattler_a = a.state.obs.rattler.clone();
     // Pairs at the rounding level of their event at the start (the pair of
@@ -293,7 +415,8 @@ pub fn refine_in_phi<const D: usize>(
     // their band only, and kept on N_a's side while inside it.
     let band = crate::energy::band_pairs(&a.state.packing, &mut ctx.field, &rattler_a);
     let mut out = Refinement::default();
-    record(&mut out, a, b);
+    let mut b: Option<LabeledState<D>> = None;
+    let mut passed = false;
     // The event function at `a` and at `phi_hi` (when the trial there is
     // a state of `a`'s family past its first event: Newton on `N_a` with the
     // continued energy converged, off `N_a`), for the Illinois step, and
@@ -302,13 +425,23 @@ pub fn refine_in_phi<const D: usize>(
         crate::energy::event_margin(&a.state.packing, &mut ctx.field, &net_a, &rattler_a, &band)
             .value,
     );
-    let mut margin_hi: Option<f64> = None;
+    let upper_margin: Option<f64> = upper.past.as_ref().and_then(|p| {
+        let m = crate::energy::event_margin(&p.packing, &mut ctx.field, &net_a, &rattler_a, &band)
+            .value;
+        (m <= 0.0).then_some(m)
+    });
+    let mut margin_hi = upper_margin;
+    // The bound last confirmed from a lower end a few ulps below it.
+    let mut confirmed: Option<u64> = None;
+    if let Some(p) = &upper.past {
+        record_states(&mut out, &a.state, p);
+    }
     let (mut weight_a, mut weight_hi, mut kept_a, mut kept_hi) = (1.0f64, 1.0f64, 0u32, 0u32);
     // That state of `a`'s family past the event, at `phi_hi`.
-    let mut past: Option<RelaxedState<D>> = None;
+    let mut past: Option<RelaxedState<D>> = upper.past.clone();
     let ulps = REFINE_ULPS * f64::EPSILON;
-    // Upper bound in phi: Newton on `N_a` is known to fail there (or `b`).
-    let mut phi_hi = b.state.phi();
+    // Upper bound in phi: no stable state of a's family there.
+    let mut phi_hi = upper.phi;
     // The event predicted from `a` and a's tangent, recomputed when `a` moves
     // (one factorization, counted with the next trial).
     let mut tangent: Option<Option<crate::elastic::NextEvent<D>>> = None;
@@ -331,7 +464,7 @@ pub fn refine_in_phi<const D: usize>(
     // Newton found no state at `phi_hi` (neither on `N_a` nor another
     // network): the family of `a` ends below it, a fold if `a`'s soft mode
     // is the tangent's direction.
-    let mut hi_failed = false;
+    let mut hi_failed = upper.failed;
     // Some upper bound had no state of a's family (before a restart).
     let mut fold_seen = false;
     // The upper end came from Newton's continuation onto the new network;
@@ -425,48 +558,15 @@ pub fn refine_in_phi<const D: usize>(
                     break;
                 }
             }
-            // Predictor: affine compression plus the family's non-affine
-            // response; Newton corrects it.
-            let mut q = match next.as_ref() {
-                Some(e) => crate::elastic::predictor(&a.state.packing, &e.nonaffine, phi),
-                None => {
-                    let mut q = a.state.packing.clone();
-                    q.scale_to_phi(phi);
-                    q
-                }
-            };
-            ctx.counters.minimizations += 1;
-            // Newton on `N_a` with the continued energy: a state of a's
-            // family whichever side of its first contact event it lies;
-            // one it could not finish lies past a fold (or its predictor was
-            // too far): recorded as such, with the reason.
-            let r = ctx.newton_fixed(&mut q, &net_a, &rattler_a);
-            crate::energy::settle_band_pairs(&mut q, &net_a, &band);
-            let mut trial = RelaxedState::measure(q, newton_report(r.status), &mut ctx.field);
-            trial.newton_steps = r.steps;
+            let FamilyTrial {
+                mut trial,
+                converged,
+                same,
+                on_a,
+                margin,
+            } = family_trial(ctx, &a.state, next.as_ref(), phi, &band);
             // A fresh prediction's factorization counts with the trial.
-            trial.factorizations = r.factorizations + u32::from(fresh);
-            trial.force_evaluations = r.force_evals;
-            trial.newton = Some(r.status);
-            // On a's side only if it is a stable state of a's family: Newton
-            // converges on saddles too, and past a fold the family of `a`
-            // continues as its unstable branch (a Newton state there has a
-            // pinned Hessian that is not positive definite, and its moduli
-            // diverge with the opposite sign). Such a trial lies above the
-            // event, as a failed one does (issue 18 item 5).
-            let converged = r.status == NewtonStatus::Converged;
-            let margin = converged.then(|| {
-                crate::energy::event_margin(
-                    &trial.packing,
-                    &mut ctx.field,
-                    &net_a,
-                    &rattler_a,
-                    &band,
-                )
-                .value
-            });
-            let same = converged && ctx.bracket_network(&trial) == net_a;
-            let on_a = same && check_stable(ctx, &mut trial);
+            trial.factorizations += u32::from(fresh);
             let past_fold = same && !on_a;
             let step = ctx.next_step();
             emit_trial(ctx, &trial, step, target_index, a.target, phi - pa, on_a)?;
@@ -507,6 +607,65 @@ pub fn refine_in_phi<const D: usize>(
             }
             out.steps += 1;
         }
+        // No state of a's family at `phi_hi`, from a lower end that may have
+        // been far: tried once more from the lower end a few ulps below,
+        // whose predictor is exact to far below Newton's basin (near a fold
+        // the basin shrinks like sqrt(phi* - phi), and a predictor from far
+        // below, along a tangent that diverges there, can miss it). A
+        // failure from there confirms the bound; a stable state moves the
+        // lower end past it, and the search goes on above, galloping up.
+        if hi_failed && !out.capped && confirmed != Some(phi_hi.to_bits()) {
+            confirmed = Some(phi_hi.to_bits());
+            let fresh = tangent.is_none();
+            let next = tangent
+                .get_or_insert_with(|| {
+                    crate::elastic::next_event(&a.state.packing, &mut ctx.field, &a.state.obs)
+                })
+                .clone();
+            if fresh {
+                ctx.counters.factorizations += 1;
+            }
+            let pa = a.state.phi();
+            let t = family_trial(ctx, &a.state, next.as_ref(), phi_hi, &band);
+            let mut trial = t.trial;
+            trial.factorizations += u32::from(fresh);
+            let step = ctx.next_step();
+            emit_trial(
+                ctx,
+                &trial,
+                step,
+                target_index,
+                a.target,
+                phi_hi - pa,
+                t.on_a,
+            )?;
+            out.steps += 1;
+            if t.on_a {
+                *a = LabeledState {
+                    state: trial,
+                    target: a.target,
+                    step,
+                };
+                tangent = None;
+                tries = 0;
+                previous = None;
+                softening = None;
+                fold_tried = false;
+                margin_a = t.margin;
+                margin_hi = upper_margin;
+                past = upper.past.clone();
+                (weight_a, weight_hi, kept_a, kept_hi) = (1.0, 1.0, 0, 0);
+                phi_hi = upper.phi;
+                hi_failed = upper.failed;
+                gallop = Some(0);
+                continue;
+            }
+            if t.converged && !t.same {
+                // Past a contact event after all.
+                hi_failed = false;
+                past = Some(trial);
+            }
+        }
         // The family past its event, a few ulps above it: Newton with the
         // physical energy from there finds the new network's state, and if
         // that is stable the change is continuous (a point change); if not
@@ -515,9 +674,9 @@ pub fn refine_in_phi<const D: usize>(
         if let Some(p) = past.take().filter(|_| !out.capped) {
             let dphi = phi_hi - a.state.phi();
             out.steps += 1;
-            match successor(ctx, &p, &net_a, target_index, b.target, dphi)? {
+            match successor(ctx, &p, &net_a, target_index, upper.target, dphi)? {
                 Successor::Continuous(u) => {
-                    *b = u;
+                    b = Some(u);
                     continued = true;
                     break;
                 }
@@ -545,8 +704,8 @@ pub fn refine_in_phi<const D: usize>(
                     );
                     margin_hi = None;
                     (weight_a, weight_hi, kept_a, kept_hi) = (1.0, 1.0, 0, 0);
-                    phi_hi = b.state.phi();
-                    hi_failed = false;
+                    phi_hi = upper.phi;
+                    hi_failed = upper.failed;
                     gallop = Some(0);
                     continue;
                 }
@@ -555,7 +714,7 @@ pub fn refine_in_phi<const D: usize>(
         }
         // The state just past the event: relaxed in full from the family
         // past it, or from a's state pushed along its soft mode past a fold.
-        if phi_hi < b.state.phi() {
+        {
             let pushing = hi_failed && !successor_unstable;
             let push = if pushing {
                 fold_push_of(ctx, &a.state)
@@ -572,7 +731,7 @@ pub fn refine_in_phi<const D: usize>(
                 &trial,
                 step,
                 target_index,
-                b.target,
+                upper.target,
                 phi_hi - a.state.phi(),
                 on_a,
             )?;
@@ -596,20 +755,32 @@ pub fn refine_in_phi<const D: usize>(
                 // Newton found no state of a's family above: what ends it
                 // there is a fold, whether FIRE finds N_a past it or not.
                 fold_seen |= hi_failed;
+                // FIRE found N_a at the walk's own bound: nothing is known
+                // above it, the walk goes on from there.
+                if phi_hi >= upper.phi {
+                    passed = true;
+                    break;
+                }
                 if restarts >= REFINE_MAX_RESTARTS {
-                    let (upper, steps) =
-                        escape(ctx, a, b, target_index, &|net| *net != net_a, hi_failed)?;
+                    let (up, steps) = escape(
+                        ctx,
+                        a,
+                        (upper.escape_limit, upper.target),
+                        target_index,
+                        &|net| *net != net_a,
+                        hi_failed,
+                    )?;
                     out.steps += steps;
                     out.escape_tries += steps;
-                    if let Some(u) = upper {
-                        *b = u;
+                    if let Some(u) = up {
+                        b = Some(u);
                         out.escaped = true;
                     }
                     break;
                 }
                 restarts += 1;
-                phi_hi = b.state.phi();
-                hi_failed = false;
+                phi_hi = upper.phi;
+                hi_failed = upper.failed;
                 margin_a = None;
                 margin_hi = None;
                 (weight_a, weight_hi, kept_a, kept_hi) = (1.0, 1.0, 0, 0);
@@ -622,45 +793,61 @@ pub fn refine_in_phi<const D: usize>(
                 // (the replay's criterion), which this is not.
                 let relaxed = LabeledState {
                     state: trial,
-                    target: b.target,
+                    target: upper.target,
                     step,
                 };
                 if settled {
-                    *b = relaxed;
+                    // Relaxed onto another network with P and the backbone
+                    // continuous (the event's pair within its rounding band
+                    // on both sides, where Newton on N_a saw no state past
+                    // it): a continuation after all, whatever Newton met.
+                    let (_, nonaffine) = displacements(&a.state.packing, &relaxed.state.packing);
+                    let moved =
+                        max_norm_backbone(&nonaffine, &rattler_a, &relaxed.state.obs.rattler);
+                    let p_jump =
+                        (relaxed.state.pressure() - a.state.pressure()).abs() / a.state.pressure();
+                    continued = p_jump <= super::bracket::P_JUMP_MIN && moved <= CONTINUOUS_MOVE;
+                    b = Some(relaxed);
                 } else {
                     // FIRE, then Newton, stopped on the saddle just past the
                     // event (a contact opened and the backbone lost the
                     // stability it gave): step past it until FIRE leaves.
                     saddle = true;
-                    let (upper, steps) =
-                        escape(ctx, a, b, target_index, &|net| *net != net_a, hi_failed)?;
+                    let (up, steps) = escape(
+                        ctx,
+                        a,
+                        (upper.escape_limit, upper.target),
+                        target_index,
+                        &|net| *net != net_a,
+                        hi_failed,
+                    )?;
                     out.steps += steps;
                     out.escape_tries += steps;
-                    *b = match upper {
+                    b = Some(match up {
                         Some(u) => {
                             out.escaped = true;
                             u
                         }
                         None => relaxed,
-                    };
+                    });
                 }
             }
         }
         break;
     }
-    record(&mut out, a, b);
+    out.restarts = restarts;
+    let Some(b) = b.filter(|_| !passed) else {
+        return Ok((out, None));
+    };
+    record_states(&mut out, &a.state, &b.state);
     let net_b = ctx.bracket_network(&b.state);
     out.event = Some(classify_event(&net_a, &net_b));
-    out.restarts = restarts;
     out.cause = if net_b.is_empty() {
         Cause::Collapse
     } else if continued {
         Cause::Continuous
     } else if successor_unstable || saddle {
         Cause::UnstableSuccessor
-    } else if phi_hi >= b.state.phi() && !out.capped {
-        // Every trial stayed on a's family up to b's phi.
-        Cause::Coexisting
     } else if hi_failed || fold_seen {
         // No state of a's family a few ulps above it: the family ended
         // there, a fold (the only generic end of a smooth family).
@@ -668,7 +855,7 @@ pub fn refine_in_phi<const D: usize>(
     } else {
         Cause::Relaxed
     };
-    Ok(out)
+    Ok((out, Some(b)))
 }
 
 /// Most trials of [`bisect_in_phi`].
@@ -802,7 +989,7 @@ enum Successor<const D: usize> {
 /// The minimizer report of a Newton trial: status `Newton` when it
 /// converged, `NewtonFailed` otherwise (the reason is the trial's Newton
 /// status).
-fn newton_report(status: NewtonStatus) -> crate::minimize::FireReport {
+pub(super) fn newton_report(status: NewtonStatus) -> crate::minimize::FireReport {
     crate::minimize::FireReport {
         status: if status == NewtonStatus::Converged {
             crate::minimize::MinimizerStatus::Newton

@@ -22,7 +22,8 @@ use super::context::{Context, Counters};
 use super::encode::{StateLabel, StepLabel, displacement_field, step_message};
 use super::resume::ResumePoint;
 use super::state::LabeledState;
-use super::{InvalidParams, ProtocolError, RelaxedState, RunParams};
+use super::walk::{LegEnd, Path, walk_to_target};
+use super::{InvalidParams, ProtocolError, ProtocolMode, RelaxedState, RunParams};
 use crate::energy::{ForceField, PowerLaw};
 use crate::msg;
 use crate::record::Sink;
@@ -330,7 +331,7 @@ fn ladder<const D: usize>(
             targets,
             k + 1,
             current,
-            Some(Below::Ladder(resumed)),
+            Some(Below::Ladder(resumed, k as u64)),
             slope,
             out,
             0.0,
@@ -436,8 +437,8 @@ fn emit_state_with_moduli<const D: usize>(
 
 /// What lies below the next ladder state.
 enum Below<const D: usize> {
-    /// The previous ladder state.
-    Ladder(LabeledState<D>),
+    /// The previous ladder state and its index.
+    Ladder(LabeledState<D>, u64),
     /// The alpha > 2 trajectory's switched state, below the first target:
     /// its changes to the first ladder state are bracketed (from and to
     /// state index 0), with no displacement field.
@@ -445,6 +446,14 @@ enum Below<const D: usize> {
 }
 
 /// The ladder from target `start` on, given the state before it.
+///
+/// The Newton protocol (with changes bracketed) walks from each state to
+/// the next target along the path ([`super::walk`]), locating the changes
+/// on the way; a target that a change carried P past is skipped (counted
+/// in the next state's `targets_skipped`), and the changes are emitted
+/// after the ladder state that ends their interval. The reference protocol
+/// reaches each target by compression and brackets the changes between
+/// the two ladder states afterwards.
 #[allow(clippy::too_many_arguments)]
 fn ladder_from<const D: usize>(
     ctx: &mut Context<'_, D>,
@@ -457,31 +466,75 @@ fn ladder_from<const D: usize>(
     first_dphi: f64,
 ) -> Result<(), ProtocolError> {
     let p = &ctx.params.protocol;
+    let walking = p.mode == ProtocolMode::Newton && p.bracket_changes;
     let mut skipped = 0u32;
+    // The walk's state (the last change's upper end when a target was
+    // skipped) and the changes found since the last ladder state.
+    let mut walker: Option<LabeledState<D>> = None;
+    let mut path = Path::default();
     for (k, &target) in targets.iter().enumerate().skip(start) {
-        if current.pressure() >= target && k > 0 {
-            // A jump carried P past this target too.
-            skipped += 1;
-            continue;
-        }
-        let dphi = if k == 0 {
-            first_dphi
-        } else {
-            predicted_dphi(
-                current.pressure(),
-                target,
-                slope,
-                p.dphi_initial,
-                1e-3 * current.phi(),
-            )
+        let below = match &prev {
+            Some(Below::Ladder(l, _) | Below::Switched(l)) => {
+                Some(walker.clone().unwrap_or_else(|| l.clone()))
+            }
+            None => None,
         };
-        let search = TargetSearch {
-            target,
-            dphi,
-            phase: msg::Phase::Ladder,
-            target_index: k as u32,
+        let from_index = match &prev {
+            Some(Below::Ladder(_, index)) => *index,
+            _ => 0,
         };
-        let (r, window_missed) = accept(reach_target(ctx, &current, search)?);
+        let last = k + 1 == targets.len();
+        let (r, window_missed) = match below {
+            Some(b) if walking => {
+                let leg =
+                    walk_to_target(ctx, &b, target, k as u32, from_index, n_changes, &mut path)?;
+                match leg {
+                    LegEnd::Reached(acc) => (acc, false),
+                    // A change carried P past this target: the walk goes on
+                    // to the next one from the state after it; past the last
+                    // one that state is recorded, flagged.
+                    LegEnd::Passed(after) if last => (
+                        Acceptance {
+                            last_overshoot: None,
+                            step: after.step,
+                            accepted: after.state,
+                        },
+                        true,
+                    ),
+                    LegEnd::Passed(after) => {
+                        skipped += 1;
+                        walker = Some(after);
+                        continue;
+                    }
+                }
+            }
+            _ => {
+                if current.pressure() >= target && k > 0 {
+                    // A jump carried P past this target too.
+                    skipped += 1;
+                    continue;
+                }
+                let dphi = if k == 0 {
+                    first_dphi
+                } else {
+                    predicted_dphi(
+                        current.pressure(),
+                        target,
+                        slope,
+                        p.dphi_initial,
+                        1e-3 * current.phi(),
+                    )
+                };
+                let search = TargetSearch {
+                    target,
+                    dphi,
+                    phase: msg::Phase::Ladder,
+                    target_index: k as u32,
+                };
+                accept(reach_target(ctx, &current, search)?)
+            }
+        };
+        walker = None;
         let label = StateLabel {
             state_index: k as u64,
             step: r.step,
@@ -515,38 +568,54 @@ fn ladder_from<const D: usize>(
             step: r.step,
         };
         let mut changes_below = 0;
-        if let Some(Below::Ladder(prev)) = &prev {
+        if let Some(Below::Ladder(prev, index)) = &prev {
             ctx.emit(displacement_field(
                 &prev.state.packing,
                 &here.state.packing,
-                k as u64 - 1,
+                *index,
                 k as u64,
             ))?;
-            if p.bracket_changes && prev.state.network() != here.state.network() {
-                changes_below =
-                    bracket_interval(ctx, prev, &here, k as u64 - 1, k as u64, n_changes)?;
-            }
             slope = secant(
                 (prev.state.phi(), prev.state.pressure()),
                 (here.state.phi(), here.state.pressure()),
             );
         } else {
-            if let Some(Below::Switched(sw)) = &prev
-                && p.bracket_changes
-                && sw.state.network() != here.state.network()
-            {
-                changes_below = bracket_interval(ctx, sw, &here, 0, 0, n_changes)?;
-            }
             slope = r
                 .last_overshoot
                 .and_then(|o| secant((here.state.phi(), here.state.pressure()), o));
+        }
+        if walking {
+            changes_below = path.pending.len() as u64;
+            for mut change in path.pending.drain(..) {
+                // A change below the first ladder state (from the switched
+                // state) keeps index 0 at both ends.
+                change.to_state_index = if matches!(prev, Some(Below::Ladder(..))) {
+                    k as u64
+                } else {
+                    0
+                };
+                ctx.emit(change)?;
+            }
+        } else if p.bracket_changes {
+            match &prev {
+                Some(Below::Ladder(prev, index))
+                    if prev.state.network() != here.state.network() =>
+                {
+                    changes_below =
+                        bracket_interval(ctx, prev, &here, *index, k as u64, n_changes)?;
+                }
+                Some(Below::Switched(sw)) if sw.state.network() != here.state.network() => {
+                    changes_below = bracket_interval(ctx, sw, &here, 0, 0, n_changes)?;
+                }
+                _ => {}
+            }
         }
         if let Some(row) = rows.last_mut() {
             row.changes_below = changes_below;
         }
         ctx.flush()?;
         current = here.state.clone();
-        prev = Some(Below::Ladder(here));
+        prev = Some(Below::Ladder(here, k as u64));
     }
     Ok(())
 }

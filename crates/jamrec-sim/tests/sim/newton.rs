@@ -979,8 +979,8 @@ fn a_fold_is_left_along_its_soft_mode_to_one_state_whatever_the_push() {
     // points the way the family was moving (finite difference of the family
     // below it in phi); and a full relaxation (FIRE, then Newton) at the
     // recorded upper end's phi reaches the recorded upper end's network
-    // from pushes of 1e-4 to 100 times the protocol's amplitude, and from
-    // a small push backwards (past a fold the flow along the soft mode is
+    // from pushes of 1e-4 to 100 times the protocol's amplitude, and, at a
+    // fold (cause FOLD), from a small push backwards (past a fold the flow along the soft mode is
     // one way on both sides). Unpushed, from the affine compression alone,
     // FIRE crawls off the marginal state on rounding-level forces, and where
     // it goes then depends on its own adaptive step: at both folds here
@@ -1060,6 +1060,20 @@ fn a_fold_is_left_along_its_soft_mode_to_one_state_whatever_the_push() {
                 eprintln!(
                     "change {}: a push backwards returns to the lower end's family",
                     c.change_index
+                );
+                continue;
+            }
+            // Backwards, the flow is one way only past a fold. An opening
+            // whose successor is unstable (cause UNSTABLE_SUCCESSOR: change 9
+            // here, lambda_min / largest 1.5e-3, no fold) has a saddle
+            // between basins, and a push against the family's motion may
+            // cross into another (measured 2026-12-21, with the lower end
+            // located by the continuation-driven ladder).
+            if factor < 0.0 && c.cause != msg::ChangeCause::Fold as i32 {
+                eprintln!(
+                    "change {}: not a fold; a push backwards reaches {} contacts",
+                    c.change_index,
+                    net.len()
                 );
                 continue;
             }
