@@ -17,6 +17,7 @@ use faer::sparse::SparseColMat;
 use faer::{Mat, Side};
 
 use super::Backbone;
+use super::factored::Factored;
 use super::hessian::{PinnedIndex, triplets};
 use crate::energy::Observables;
 
@@ -83,21 +84,37 @@ pub fn analytic_moduli<const D: usize>(
     volume: f64,
     params: &ModuliParams,
 ) -> ModuliResult {
-    let bb = Backbone::new(obs, volume);
+    analytic_moduli_factored(obs, volume, params, &Factored::new(obs, volume)).0
+}
+
+/// [`analytic_moduli`] with the state's backbone and pinned factorization
+/// already at hand (shared with its soft spots and tangent); also returns
+/// the further factorizations the fallbacks took (sparse LU, dense eigen).
+#[must_use]
+pub fn analytic_moduli_factored<const D: usize>(
+    obs: &Observables<D>,
+    volume: f64,
+    params: &ModuliParams,
+    factored: &Factored<D>,
+) -> (ModuliResult, u32) {
+    let bb = &factored.bb;
     let d2v = (D * D) as f64 * volume;
     let g_affine = bb.shear_affine_sum() / volume;
     let bulk_affine = bb.bulk_affine_sum() / d2v + obs.pressure;
     let Some(PinnedIndex { index, m, .. }) = PinnedIndex::new(&bb.rattler) else {
-        return ModuliResult {
-            g: 0.0,
-            g_affine: 0.0,
-            g_nonaffine: 0.0,
-            bulk: 0.0,
-            bulk_affine: 0.0,
-            bulk_nonaffine: 0.0,
-            solver: SolverKind::None,
-            solver_note: "no backbone: every particle is a rattler".into(),
-        };
+        return (
+            ModuliResult {
+                g: 0.0,
+                g_affine: 0.0,
+                g_nonaffine: 0.0,
+                bulk: 0.0,
+                bulk_affine: 0.0,
+                bulk_nonaffine: 0.0,
+                solver: SolverKind::None,
+                solver_note: "no backbone: every particle is a rattler".into(),
+            },
+            0,
+        );
     };
     let n = bb.n_particles();
     let dim = D * m;
@@ -111,19 +128,18 @@ pub fn analytic_moduli<const D: usize>(
             }
         }
     }
-    let (lower, full) = triplets(&bb, &index);
     let mut note = String::new();
     let mut solution: Option<(Mat<f64>, SolverKind)> = None;
-    match SparseColMat::<usize, f64>::try_new_from_triplets(dim, dim, &lower) {
-        Ok(a) => match a.sp_cholesky(Side::Lower) {
-            Ok(llt) => solution = Some((llt.solve(&rhs), SolverKind::Cholesky)),
-            Err(e) => note = format!("sparse Cholesky failed ({e:?}); "),
-        },
-        Err(e) => note = format!("sparse matrix assembly failed ({e:?}); "),
+    let mut further = 0u32;
+    match &factored.factor {
+        Ok(f) => solution = Some((f.solve_mat(&rhs), SolverKind::Cholesky)),
+        Err(e) => note = format!("sparse Cholesky failed ({e:?}); "),
     }
     if solution.is_none()
-        && let Ok(a) = SparseColMat::<usize, f64>::try_new_from_triplets(dim, dim, &full)
+        && let Ok(a) =
+            SparseColMat::<usize, f64>::try_new_from_triplets(dim, dim, &triplets(bb, &index).1)
     {
+        further += 1;
         match a.sp_lu() {
             Ok(lu) => {
                 let u = lu.solve(&rhs);
@@ -145,7 +161,8 @@ pub fn analytic_moduli<const D: usize>(
             (qg, qb, kind)
         }
         None if D * (m + 1) <= params.dense_fallback_max => {
-            let (qg, qb, msg) = dense_pseudo_inverse(&bb, &xi, &xib, params.eigen_cutoff);
+            further += 1;
+            let (qg, qb, msg) = dense_pseudo_inverse(bb, &xi, &xib, params.eigen_cutoff);
             note.push_str(&msg);
             (qg, qb, SolverKind::DenseEigen)
         }
@@ -156,16 +173,19 @@ pub fn analytic_moduli<const D: usize>(
     };
     let g_nonaffine = quad_g / volume;
     let bulk_nonaffine = quad_b / d2v;
-    ModuliResult {
-        g: g_affine - g_nonaffine,
-        g_affine,
-        g_nonaffine,
-        bulk: bulk_affine - bulk_nonaffine,
-        bulk_affine,
-        bulk_nonaffine,
-        solver,
-        solver_note: note,
-    }
+    (
+        ModuliResult {
+            g: g_affine - g_nonaffine,
+            g_affine,
+            g_nonaffine,
+            bulk: bulk_affine - bulk_nonaffine,
+            bulk_affine,
+            bulk_nonaffine,
+            solver,
+            solver_note: note,
+        },
+        further,
+    )
 }
 
 /// `max_col |A u - b| / |b|`.

@@ -166,16 +166,7 @@ impl<const D: usize> PinnedFactor<D> {
     /// the rattlers get zero.
     #[must_use]
     pub fn solve(&self, b: &[Vector<D>]) -> Vec<Vector<D>> {
-        let u = self.solve_mat(&self.gather(&[b]));
-        let mut out = vec![Vector::<D>::zeros(); b.len()];
-        for (p, &k) in self.index.index.iter().enumerate() {
-            if k != usize::MAX {
-                for a in 0..D {
-                    out[p][a] = u[(D * k + a, 0)];
-                }
-            }
-        }
-        out
+        scatter(&self.index, &self.solve_mat(&self.gather(&[b])), b.len())
     }
 }
 
@@ -199,4 +190,55 @@ pub fn project_out_translations<const D: usize>(u: &mut [Vector<D>], rattler: &[
             *v -= mean;
         }
     }
+}
+
+/// A sparse LU factorization of the pinned backbone Hessian, for a state
+/// where it is not positive definite (the negative mode of a saddle).
+pub struct PinnedLu<const D: usize> {
+    index: PinnedIndex,
+    lu: faer::sparse::linalg::solvers::Lu<usize, f64>,
+}
+
+impl<const D: usize> PinnedLu<D> {
+    /// Assembles and factors the pinned Hessian of `bb`; `None` without a
+    /// backbone or when the factorization fails.
+    #[must_use]
+    pub fn new(bb: &Backbone<D>) -> Option<Self> {
+        let index = PinnedIndex::new(&bb.rattler)?;
+        let dim = D * index.m;
+        let (_, full) = triplets(bb, &index.index);
+        let a = SparseColMat::<usize, f64>::try_new_from_triplets(dim, dim, &full).ok()?;
+        let lu = a.sp_lu().ok()?;
+        Some(Self { index, lu })
+    }
+
+    /// Solves `M u = b` for one per-particle vector: the pinned particle and
+    /// the rattlers get zero.
+    #[must_use]
+    pub fn solve(&self, b: &[Vector<D>]) -> Vec<Vector<D>> {
+        let m = self.index.m;
+        let mut rhs = Mat::<f64>::zeros(D * m, 1);
+        for (p, &k) in self.index.index.iter().enumerate() {
+            if k != usize::MAX {
+                for a in 0..D {
+                    rhs[(D * k + a, 0)] = b[p][a];
+                }
+            }
+        }
+        scatter(&self.index, &self.lu.solve(&rhs), b.len())
+    }
+}
+
+/// The per-particle vectors of column 0 of `u` (unknowns numbered by
+/// `index`; zero on the pinned particle and the rattlers).
+fn scatter<const D: usize>(index: &PinnedIndex, u: &Mat<f64>, n: usize) -> Vec<Vector<D>> {
+    let mut out = vec![Vector::<D>::zeros(); n];
+    for (p, &k) in index.index.iter().enumerate() {
+        if k != usize::MAX {
+            for a in 0..D {
+                out[p][a] = u[(D * k + a, 0)];
+            }
+        }
+    }
+    out
 }

@@ -9,6 +9,7 @@ mod analytic;
 mod backbone;
 mod balance;
 mod continuation;
+mod factored;
 mod fixed;
 mod hessian;
 pub mod newton;
@@ -18,15 +19,22 @@ mod report;
 mod soft;
 mod tangent;
 
-pub use analytic::{ModuliParams, ModuliResult, SolverKind, analytic_moduli};
+pub use analytic::{
+    ModuliParams, ModuliResult, SolverKind, analytic_moduli, analytic_moduli_factored,
+};
 pub use backbone::{Backbone, pair_stiffness};
 pub use balance::{ForceBalance, contact_balance, force_balance};
 pub use continuation::{follow_family, predictor, residual_displacement};
+pub use factored::Factored;
 pub use fixed::newton_fixed;
-pub use hessian::{HessianError, PinnedFactor, PinnedIndex, project_out_translations};
+pub use hessian::{HessianError, PinnedFactor, PinnedIndex, PinnedLu, project_out_translations};
 pub use newton::{NewtonParams, NewtonReport, NewtonStatus, newton_polish};
 pub use numeric::{numeric_bulk_modulus, numeric_shear_modulus};
-pub use push::{FOLD_ALIGNMENT_MIN, FoldPush, PUSH_OVERLAP_FRACTION, fold_push};
+pub use push::{
+    FOLD_ALIGNMENT_MIN, FoldPush, PUSH_OVERLAP_FRACTION, SADDLE_ITERATIONS, fold_push, saddle_push,
+};
 pub use report::{PackingReport, measure_packing};
-pub use soft::{NextEvent, SoftSpots, next_event, soft_spots};
+pub use soft::{
+    NextEvent, SoftSpots, next_event, next_event_factored, soft_spots, soft_spots_factored,
+};
 pub use tangent::{Tangent, family_tangent, lowest_eigenvalue};

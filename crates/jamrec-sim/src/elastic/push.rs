@@ -98,3 +98,71 @@ impl<const D: usize> FoldPush<D> {
         q
     }
 }
+
+/// Most inverse iterations for [`saddle_push`].
+pub const SADDLE_ITERATIONS: u32 = 300;
+
+/// The push off a saddle (PHYSICS.md 9, crossing): `packing` (observables
+/// `obs`) is force-balanced on a network whose pinned Hessian is not
+/// positive definite, the state a relaxation stopped on just past an event
+/// whose new network cannot hold the packing (an opening at alpha = 2).
+/// Its negative mode, by inverse iteration with a sparse LU of the pinned
+/// Hessian (which converges to the eigenvalue nearest zero: just past the
+/// event the negative one is small), signed along `motion` (the non-affine
+/// motion of the family that reached the event) and scaled as
+/// [`fold_push`]'s. `None` when the LU fails, the backbone is empty, or the
+/// mode found is not negative. One factorization (a sparse LU).
+#[must_use]
+pub fn saddle_push<const D: usize>(
+    packing: &Packing<D>,
+    obs: &Observables<D>,
+    motion: &[Vector<D>],
+) -> Option<FoldPush<D>> {
+    let bb = Backbone::new(obs, packing.sim_box.volume());
+    let lu = super::hessian::PinnedLu::new(&bb)?;
+    let mut v: Vec<Vector<D>> = super::tangent::start_vector(&bb);
+    let mut lambda = f64::NAN;
+    for _ in 0..SADDLE_ITERATIONS {
+        let norm = v.iter().map(|x| x.norm_squared()).sum::<f64>().sqrt();
+        if !(norm > 0.0 && norm.is_finite()) {
+            return None;
+        }
+        for x in &mut v {
+            *x /= norm;
+        }
+        let mv = super::tangent::hessian_times(&bb, &v);
+        let rq: f64 = v.iter().zip(&mv).map(|(a, b)| a.dot(b)).sum();
+        let done = lambda.is_finite() && (rq - lambda).abs() <= 1e-10 * rq.abs();
+        lambda = rq;
+        if done {
+            break;
+        }
+        let mut w = lu.solve(&v);
+        super::hessian::project_out_translations(&mut w, &bb.rattler);
+        v = w;
+    }
+    let norm = v.iter().map(|x| x.norm_squared()).sum::<f64>().sqrt();
+    let (overlap_sum, count) = obs.backbone.iter().fold((0.0, 0usize), |(s, n), &k| {
+        let c = &obs.contacts[k];
+        (s + (c.sigma - c.r), n + 1)
+    });
+    if !(lambda < 0.0 && norm > 0.0) || count == 0 {
+        return None;
+    }
+    let mode: Vec<Vector<D>> = v.iter().map(|x| *x / norm).collect();
+    let largest = mode.iter().map(|v| v.norm()).fold(0.0, f64::max);
+    let along: f64 = mode.iter().zip(motion).map(|(v, m)| v.dot(m)).sum();
+    let sign = if along < 0.0 { -1.0 } else { 1.0 };
+    let scale = sign * PUSH_OVERLAP_FRACTION * (overlap_sum / count as f64) / largest;
+    let vu: f64 = mode.iter().zip(motion).map(|(v, u)| v.dot(u)).sum();
+    let m_norm = motion.iter().map(|u| u.norm_squared()).sum::<f64>().sqrt();
+    Some(FoldPush {
+        lambda_min: lambda,
+        alignment: if m_norm > 0.0 {
+            (vu / m_norm).abs()
+        } else {
+            0.0
+        },
+        displacement: mode.iter().map(|v| *v * scale).collect(),
+    })
+}

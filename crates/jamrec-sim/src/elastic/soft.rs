@@ -4,7 +4,7 @@
 //! this state: a gap closes, a contact opens, or the eigenvalue vanishes.
 
 use super::Backbone;
-use super::hessian::PinnedFactor;
+use super::factored::Factored;
 use super::tangent::{family_tangent, largest_eigenvalue, lowest_eigenvalue};
 use crate::energy::{ForceField, Observables};
 use crate::space::Packing;
@@ -42,6 +42,22 @@ pub fn soft_spots<const D: usize>(
     field: &mut ForceField<D>,
     obs: &Observables<D>,
 ) -> SoftSpots {
+    soft_spots_factored(
+        packing,
+        field,
+        obs,
+        &Factored::new(obs, packing.sim_box.volume()),
+    )
+}
+
+/// [`soft_spots`] with the state's pinned factorization at hand.
+#[must_use]
+pub fn soft_spots_factored<const D: usize>(
+    packing: &Packing<D>,
+    field: &mut ForceField<D>,
+    obs: &Observables<D>,
+    factored: &Factored<D>,
+) -> SoftSpots {
     field.refresh(packing);
     let b = &packing.sim_box;
     let mut gap = (f64::INFINITY, 0u32, 0u32);
@@ -62,16 +78,16 @@ pub fn soft_spots<const D: usize>(
             weak = (-c.terms.du, c.i as u32, c.j as u32);
         }
     }
-    let bb = Backbone::new(obs, b.volume());
-    let (lambda_min, next_event) = match PinnedFactor::new(&bb) {
+    let bb = &factored.bb;
+    let (lambda_min, next_event) = match &factored.factor {
         Ok(f) => (
-            lowest_eigenvalue(&bb, &f, 300, 1e-12).0,
+            lowest_eigenvalue(bb, f, 300, 1e-12).0,
             predict_event(
                 packing,
                 field,
                 obs,
-                &bb,
-                &family_tangent(packing, &bb, &f).nonaffine,
+                bb,
+                &family_tangent(packing, bb, f).nonaffine,
             )
             .0,
         ),
@@ -82,7 +98,7 @@ pub fn soft_spots<const D: usize>(
         lambda_max: if obs.backbone.is_empty() {
             f64::NAN
         } else {
-            largest_eigenvalue(&bb, LAMBDA_MAX_ITERATIONS, 1e-6)
+            largest_eigenvalue(bb, LAMBDA_MAX_ITERATIONS, 1e-6)
         },
         smallest_gap: gap,
         weakest_contact: weak,
@@ -112,10 +128,25 @@ pub fn next_event<const D: usize>(
     field: &mut ForceField<D>,
     obs: &Observables<D>,
 ) -> Option<NextEvent<D>> {
-    let bb = Backbone::new(obs, packing.sim_box.volume());
-    let f = PinnedFactor::new(&bb).ok()?;
-    let tangent = family_tangent(packing, &bb, &f);
-    let (event, bulk) = predict_event(packing, field, obs, &bb, &tangent.nonaffine);
+    next_event_factored(
+        packing,
+        field,
+        obs,
+        &Factored::new(obs, packing.sim_box.volume()),
+    )
+}
+
+/// [`next_event`] with the state's pinned factorization at hand.
+#[must_use]
+pub fn next_event_factored<const D: usize>(
+    packing: &Packing<D>,
+    field: &mut ForceField<D>,
+    obs: &Observables<D>,
+    factored: &Factored<D>,
+) -> Option<NextEvent<D>> {
+    let f = factored.factor.as_ref().ok()?;
+    let tangent = family_tangent(packing, &factored.bb, f);
+    let (event, bulk) = predict_event(packing, field, obs, &factored.bb, &tangent.nonaffine);
     Some(NextEvent {
         event,
         bulk,

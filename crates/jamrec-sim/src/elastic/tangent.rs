@@ -53,7 +53,7 @@ pub fn family_tangent<const D: usize>(
 }
 
 /// `M v` with the unpinned backbone Hessian.
-fn hessian_times<const D: usize>(bb: &Backbone<D>, v: &[Vector<D>]) -> Vec<Vector<D>> {
+pub(super) fn hessian_times<const D: usize>(bb: &Backbone<D>, v: &[Vector<D>]) -> Vec<Vector<D>> {
     let mut out = vec![Vector::<D>::zeros(); v.len()];
     for (c, k) in bb.contacts.iter().zip(&bb.stiffness) {
         let f = k * (v[c.i] - v[c.j]);
@@ -69,7 +69,7 @@ fn dot<const D: usize>(a: &[Vector<D>], b: &[Vector<D>]) -> f64 {
 
 /// A deterministic start for the eigensolvers, with components on every
 /// backbone degree of freedom (zero on rattlers), translations projected out.
-fn start_vector<const D: usize>(bb: &Backbone<D>) -> Vec<Vector<D>> {
+pub(super) fn start_vector<const D: usize>(bb: &Backbone<D>) -> Vec<Vector<D>> {
     let mut v: Vec<Vector<D>> = (0..bb.n_particles())
         .map(|p| {
             if bb.rattler[p] {

@@ -344,8 +344,8 @@ fn build_change<const D: usize>(
         .map(|k| k as u32)
         .collect();
     let (total, nonaffine) = displacements(&a.state.packing, &b.state.packing);
-    let lower_moduli = ctx.moduli(&a.state, la);
-    let upper_moduli = ctx.moduli(&b.state, lb);
+    let (lower_state, lower_moduli) = ctx.state_and_moduli(&a.state, la, None);
+    let (upper_state, upper_moduli) = ctx.state_and_moduli(&b.state, lb, None);
     // A lower end past its family's pressure maximum (B < 0 on a stable
     // state, Cholesky) is on the way to a fold: the fold is the cause of
     // anything but a continuation, a collapse or a re-jamming. Also when the
@@ -383,10 +383,12 @@ fn build_change<const D: usize>(
                 la,
                 ctx.params.protocol.numeric_dgamma,
             );
+            // Its soft spots take one more factorization.
+            let soft = u32::from(!m.state.obs.backbone.is_empty());
             (
                 Some(ctx.state_message(&m.state, la)),
                 Some(moduli),
-                m.factorizations,
+                m.factorizations + soft,
                 m.trials,
             )
         }
@@ -396,8 +398,8 @@ fn build_change<const D: usize>(
         change_index: index,
         from_state_index: from,
         to_state_index: to,
-        lower: Some(ctx.state_message(&a.state, la)),
-        upper: Some(ctx.state_message(&b.state, lb)),
+        lower: Some(lower_state),
+        upper: Some(upper_state),
         lower_moduli: Some(lower_moduli),
         upper_moduli: Some(upper_moduli),
         added_i: added.iter().map(|p| p.0).collect(),

@@ -70,8 +70,14 @@ impl Counters {
                 self.newton_failed += 1;
             }
             Message::State(s) if unconverged(s) => self.unconverged_states += 1,
+            Message::Moduli(m) => self.factorizations += u64::from(m.factorizations),
             Message::Change(c) => {
                 self.factorizations += u64::from(c.pressure_max_factorizations);
+                self.factorizations += [&c.lower_moduli, &c.upper_moduli]
+                    .into_iter()
+                    .flatten()
+                    .map(|m| u64::from(m.factorizations))
+                    .sum::<u64>();
                 self.unconverged_states += [&c.lower, &c.upper, &c.lower_pressure_max]
                     .into_iter()
                     .flatten()
@@ -391,7 +397,8 @@ impl<const D: usize> Context<'_, D> {
         }
     }
 
-    /// The `PackingState` message of `t`, with its soft spots.
+    /// The `PackingState` message of `t`, with its soft spots (one
+    /// factorization, not counted here: the caller records it).
     pub fn state_message(
         &mut self,
         t: &RelaxedState<D>,
@@ -403,17 +410,52 @@ impl<const D: usize> Context<'_, D> {
         super::encode::packing_state(t, label, &soft)
     }
 
-    /// Analytic moduli of a state (and the numerical G when requested).
-    pub fn moduli(
+    /// The `PackingState` message of `t` and its analytic moduli (and the
+    /// numerical G when requested), the soft spots and the moduli from one
+    /// factorization of its pinned Hessian: `factored` when the caller has
+    /// it (the Newton trial that reached the state checked its stability
+    /// with it), else a new one. `Moduli.factorizations` says how many this
+    /// took, and counts them when the message goes out
+    /// ([`Counters::count_recorded`]).
+    pub fn state_and_moduli(
         &mut self,
         t: &RelaxedState<D>,
         label: super::encode::StateLabel,
-    ) -> crate::msg::Moduli {
+        factored: Option<crate::elastic::Factored<D>>,
+    ) -> (crate::msg::PackingState, crate::msg::Moduli) {
+        let (state, moduli, _) = self.state_moduli_factored(t, label, factored);
+        (state, moduli)
+    }
+
+    /// [`Self::state_and_moduli`], also giving back the factorization (for
+    /// the state's tangent).
+    pub fn state_moduli_factored(
+        &mut self,
+        t: &RelaxedState<D>,
+        label: super::encode::StateLabel,
+        factored: Option<crate::elastic::Factored<D>>,
+    ) -> (
+        crate::msg::PackingState,
+        crate::msg::Moduli,
+        crate::elastic::Factored<D>,
+    ) {
         let t0 = Instant::now();
-        let m = crate::elastic::analytic_moduli(
+        let volume = t.packing.sim_box.volume();
+        let (factored, fresh) = match factored {
+            Some(f) => (f, 0),
+            None => {
+                let f = crate::elastic::Factored::new(&t.obs, volume);
+                let fresh = u32::from(f.attempted());
+                (f, fresh)
+            }
+        };
+        let soft =
+            crate::elastic::soft_spots_factored(&t.packing, &mut self.field, &t.obs, &factored);
+        let (m, further) = crate::elastic::analytic_moduli_factored(
             &t.obs,
-            t.packing.sim_box.volume(),
+            volume,
             &self.params.moduli,
+            &factored,
         );
         // A state without a backbone (a change end after a collapse) has G
         // = 0 with no solver: not a fallback. The resumed count (resume.rs)
@@ -433,6 +475,12 @@ impl<const D: usize> Context<'_, D> {
             )
         });
         self.counters.moduli_time += t0.elapsed();
-        super::encode::moduli(t, &m, g_numeric, label, p.numeric_dgamma)
+        let mut moduli = super::encode::moduli(t, &m, g_numeric, label, p.numeric_dgamma);
+        moduli.factorizations = fresh + further;
+        (
+            super::encode::packing_state(t, label, &soft),
+            moduli,
+            factored,
+        )
     }
 }

@@ -249,6 +249,8 @@ pub fn moduli<const D: usize>(
         numeric_dgamma: if g_numeric.is_some() { dgamma } else { 0.0 },
         n_contacts: t.obs.n_contacts as u32,
         excess_contacts: t.obs.excess_contacts() as i32,
+        // Set by the caller, which knows what was shared.
+        factorizations: 0,
     }
 }
 

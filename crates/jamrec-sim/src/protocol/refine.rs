@@ -181,7 +181,8 @@ pub fn escape<const D: usize>(
     target_index: u32,
     left: &dyn Fn(&crate::energy::ContactNetwork) -> bool,
     fold: bool,
-) -> Result<(Option<LabeledState<D>>, u32), ProtocolError> {
+    back: Option<&crate::energy::ContactNetwork>,
+) -> Result<(Option<LabeledState<D>>, u32, bool), ProtocolError> {
     let phi0 = from.state.phi();
     let mut step = ESCAPE_FIRST_STEP;
     let mut trials = 0;
@@ -198,20 +199,78 @@ pub fn escape<const D: usize>(
         let clock = ctx.next_step();
         // Away means on a network `left` accepts and stable: FIRE can also
         // stop on the saddle past an instability (Newton converges there).
-        let away = left(&ctx.bracket_network(&trial)) && check_stable(ctx, &mut trial);
+        let net = ctx.bracket_network(&trial);
+        let stable = (left(&net) || back == Some(&net)) && check_stable(ctx, &mut trial);
+        let away = left(&net) && stable;
+        // Back on `from`'s own network, stable, past the point: that family
+        // continues after all (the event below was not one it ends at).
+        let returned = !away && stable && back == Some(&net);
         emit_trial(ctx, &trial, clock, target_index, target, phi - phi0, !away)?;
         trials += 1;
-        if away {
+        if away || returned {
             let upper = LabeledState {
                 state: trial,
                 target,
                 step: clock,
             };
-            return Ok((Some(upper), trials));
+            return Ok((Some(upper), trials, returned));
         }
         step *= 10.0;
     }
-    Ok((None, trials))
+    Ok((None, trials, false))
+}
+
+/// Where [`escape_above`] went.
+#[allow(
+    clippy::large_enum_variant,
+    reason = "one outcome per escape, matched at once and never stored"
+)]
+enum Escaped<const D: usize> {
+    /// To a stable state on another network.
+    Away(LabeledState<D>),
+    /// Back to `a`'s network, stable above the event: `a` is that state.
+    Back,
+    /// Nowhere below the escape limit.
+    Nowhere,
+}
+
+/// [`escape`] from `a` past the event below `upper`, to another network or
+/// back to `a`'s, counted in `out`; `a` becomes the state found back on its
+/// own network.
+fn escape_above<const D: usize>(
+    ctx: &mut Context<'_, D>,
+    a: &mut LabeledState<D>,
+    upper: &Upper<D>,
+    target_index: u32,
+    fold: bool,
+    out: &mut Refinement,
+) -> Result<Escaped<D>, ProtocolError> {
+    let net_a = ctx.bracket_network(&a.state);
+    let (up, steps, returned) = escape(
+        ctx,
+        a,
+        (upper.escape_limit, upper.target),
+        target_index,
+        &|net| *net != net_a,
+        fold,
+        Some(&net_a),
+    )?;
+    out.steps += steps;
+    out.escape_tries += steps;
+    Ok(match up {
+        Some(u) if returned => {
+            *a = LabeledState {
+                target: a.target,
+                ..u
+            };
+            Escaped::Back
+        }
+        Some(u) => {
+            out.escaped = true;
+            Escaped::Away(u)
+        }
+        None => Escaped::Nowhere,
+    })
 }
 
 /// The start of a relaxation at `phi` past the event above `from`: `from`
@@ -253,16 +312,24 @@ pub(super) fn check_stable<const D: usize>(
     ctx: &mut Context<'_, D>,
     trial: &mut RelaxedState<D>,
 ) -> bool {
+    stability(ctx, trial).is_some_and(|f| f.stable())
+}
+
+/// [`check_stable`]'s factorization of a converged `trial` (`None` when it
+/// is not converged), kept for what else needs it at that state.
+pub(super) fn stability<const D: usize>(
+    ctx: &mut Context<'_, D>,
+    trial: &mut RelaxedState<D>,
+) -> Option<crate::elastic::Factored<D>> {
     if !super::encode::is_converged(trial) {
-        return false;
+        return None;
     }
     ctx.counters.factorizations += 1;
     trial.factorizations += 1;
-    let bb = crate::elastic::Backbone::new(&trial.obs, trial.packing.sim_box.volume());
-    match crate::elastic::PinnedFactor::new(&bb) {
-        Ok(_) | Err(crate::elastic::HessianError::NoBackbone) => true,
-        Err(_) => false,
-    }
+    Some(crate::elastic::Factored::new(
+        &trial.obs,
+        trial.packing.sim_box.volume(),
+    ))
 }
 
 fn record_states<const D: usize>(out: &mut Refinement, a: &RelaxedState<D>, b: &RelaxedState<D>) {
@@ -316,6 +383,12 @@ pub(super) struct FamilyTrial<const D: usize> {
     pub on_a: bool,
     /// The event function there, when converged.
     pub margin: Option<f64>,
+    /// For a stable state of a's family: the factorization its stability
+    /// was checked with, and the next event predicted along its tangent
+    /// from it (so that the state's tangent, soft spots and moduli need no
+    /// other).
+    pub factored: Option<crate::elastic::Factored<D>>,
+    pub next: Option<Option<crate::elastic::NextEvent<D>>>,
 }
 
 /// [`FamilyTrial`] of `a` at `phi`; `band` as [`crate::energy::band_pairs`]
@@ -387,13 +460,23 @@ fn fixed_newton_trial<const D: usize>(
             .value
     });
     let same = converged && ctx.bracket_network(&trial) == net_a;
-    let on_a = same && check_stable(ctx, &mut trial);
+    let factored = if same {
+        stability(ctx, &mut trial).filter(|f| f.stable())
+    } else {
+        None
+    };
+    let on_a = factored.is_some();
+    let next = factored.as_ref().map(|f| {
+        crate::elastic::next_event_factored(&trial.packing, &mut ctx.field, &trial.obs, f)
+    });
     FamilyTrial {
         trial,
         converged,
         same,
         on_a,
         margin,
+        factored,
+        next,
     }
 }
 
@@ -564,6 +647,8 @@ pub fn refine_in_phi<const D: usize>(
                 same,
                 on_a,
                 margin,
+                next: next_here,
+                ..
             } = family_trial(ctx, &a.state, next.as_ref(), phi, &band);
             // A fresh prediction's factorization counts with the trial.
             trial.factorizations += u32::from(fresh);
@@ -576,7 +661,7 @@ pub fn refine_in_phi<const D: usize>(
                     target: a.target,
                     step,
                 };
-                tangent = None;
+                tangent = next_here;
                 tries = 0;
                 margin_a = margin;
                 kept_hi += 1;
@@ -646,7 +731,7 @@ pub fn refine_in_phi<const D: usize>(
                     target: a.target,
                     step,
                 };
-                tangent = None;
+                tangent = t.next;
                 tries = 0;
                 previous = None;
                 softening = None;
@@ -726,6 +811,28 @@ pub fn refine_in_phi<const D: usize>(
             let step = ctx.next_step();
             let on_a = ctx.bracket_network(&trial) == net_a;
             let settled = on_a || out.capped || check_stable(ctx, &mut trial);
+            // Stopped on a saddle past the event (balanced on a network
+            // that cannot hold the packing): its negative mode, signed
+            // along the family's motion, is the way off (one sparse LU,
+            // counted with this trial).
+            let saddle_off = if !on_a && !settled && super::encode::is_converged(&trial) {
+                let fresh = tangent.is_none();
+                let motion: Vec<crate::space::Vector<D>> = tangent
+                    .get_or_insert_with(|| {
+                        crate::elastic::next_event(&a.state.packing, &mut ctx.field, &a.state.obs)
+                    })
+                    .as_ref()
+                    .map(|e| e.nonaffine.iter().map(|u| -*u).collect())
+                    .unwrap_or_else(|| {
+                        vec![crate::space::Vector::<D>::zeros(); trial.packing.len()]
+                    });
+                let owed = 1 + u32::from(fresh);
+                ctx.counters.factorizations += u64::from(owed);
+                trial.factorizations += owed;
+                crate::elastic::saddle_push(&trial.packing, &trial.obs, &motion)
+            } else {
+                None
+            };
             emit_trial(
                 ctx,
                 &trial,
@@ -762,19 +869,10 @@ pub fn refine_in_phi<const D: usize>(
                     break;
                 }
                 if restarts >= REFINE_MAX_RESTARTS {
-                    let (up, steps) = escape(
-                        ctx,
-                        a,
-                        (upper.escape_limit, upper.target),
-                        target_index,
-                        &|net| *net != net_a,
-                        hi_failed,
-                    )?;
-                    out.steps += steps;
-                    out.escape_tries += steps;
-                    if let Some(u) = up {
-                        b = Some(u);
-                        out.escaped = true;
+                    match escape_above(ctx, a, &upper, target_index, hi_failed, &mut out)? {
+                        Escaped::Away(u) => b = Some(u),
+                        Escaped::Back => passed = true,
+                        Escaped::Nowhere => {}
                     }
                     break;
                 }
@@ -813,23 +911,43 @@ pub fn refine_in_phi<const D: usize>(
                     // event (a contact opened and the backbone lost the
                     // stability it gave): step past it until FIRE leaves.
                     saddle = true;
-                    let (up, steps) = escape(
-                        ctx,
-                        a,
-                        (upper.escape_limit, upper.target),
-                        target_index,
-                        &|net| *net != net_a,
-                        hi_failed,
-                    )?;
-                    out.steps += steps;
-                    out.escape_tries += steps;
-                    b = Some(match up {
-                        Some(u) => {
-                            out.escaped = true;
-                            u
+                    let off = match saddle_off {
+                        Some(push) => {
+                            let phi = relaxed.state.phi();
+                            let mut t =
+                                ctx.relax(push.apply(&relaxed.state.packing, phi), false)?;
+                            let away =
+                                ctx.bracket_network(&t) != net_a && check_stable(ctx, &mut t);
+                            let step = ctx.next_step();
+                            emit_trial(
+                                ctx,
+                                &t,
+                                step,
+                                target_index,
+                                upper.target,
+                                phi - a.state.phi(),
+                                !away,
+                            )?;
+                            out.steps += 1;
+                            out.escape_tries += 1;
+                            away.then_some(LabeledState {
+                                state: t,
+                                target: upper.target,
+                                step,
+                            })
                         }
-                        None => relaxed,
-                    });
+                        None => None,
+                    };
+                    if let Some(u) = off {
+                        out.escaped = true;
+                        b = Some(u);
+                    } else {
+                        match escape_above(ctx, a, &upper, target_index, hi_failed, &mut out)? {
+                            Escaped::Away(u) => b = Some(u),
+                            Escaped::Back => passed = true,
+                            Escaped::Nowhere => b = Some(relaxed),
+                        }
+                    }
                 }
             }
         }

@@ -37,6 +37,9 @@ pub struct ResumePoint<const D: usize> {
     pub rows: Vec<StateRow>,
     /// Contact changes so far.
     pub n_changes: u64,
+    /// The `(phi, P)` of the ladder state before `k` when no change lies
+    /// between them (the same family: the walk's first step uses it).
+    pub family_prev: Option<(f64, f64)>,
 }
 
 /// The minimizer status recorded with state `k`; an unspecified or unknown
@@ -223,7 +226,15 @@ pub fn resume_point<const D: usize>(
     } else {
         last_overshoot0.and_then(|o| super::compress::secant((trial.phi(), trial.pressure()), o))
     };
+    let family_prev = match (states.len(), rows.last()) {
+        (2.., Some(row)) if row.changes_below == 0 => {
+            let p = states[states.len() - 2];
+            Some((p.phi, p.pressure))
+        }
+        _ => None,
+    };
     Ok(ResumePoint {
+        family_prev,
         prefix: messages[..end].to_vec(),
         k,
         state: LabeledState {

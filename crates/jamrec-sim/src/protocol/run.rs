@@ -22,7 +22,7 @@ use super::context::{Context, Counters};
 use super::encode::{StateLabel, StepLabel, displacement_field, step_message};
 use super::resume::ResumePoint;
 use super::state::LabeledState;
-use super::walk::{LegEnd, Path, walk_to_target};
+use super::walk::{LegEnd, Path, Start, walk_to_target};
 use super::{InvalidParams, ProtocolError, ProtocolMode, RelaxedState, RunParams};
 use crate::energy::{ForceField, PowerLaw};
 use crate::msg;
@@ -321,6 +321,7 @@ fn ladder<const D: usize>(
             slope,
             rows,
             n_changes,
+            family_prev,
             ..
         } = point;
         *out.0 = rows;
@@ -335,6 +336,7 @@ fn ladder<const D: usize>(
             slope,
             out,
             0.0,
+            family_prev,
         );
     }
     let params = ctx.params;
@@ -419,6 +421,7 @@ fn ladder<const D: usize>(
         slope,
         out,
         first_dphi,
+        None,
     )
 }
 
@@ -429,9 +432,8 @@ fn emit_state_with_moduli<const D: usize>(
     t: &RelaxedState<D>,
     label: StateLabel,
 ) -> Result<(), ProtocolError> {
-    let state = ctx.state_message(t, label);
+    let (state, moduli) = ctx.state_and_moduli(t, label, None);
     ctx.emit(state)?;
-    let moduli = ctx.moduli(t, label);
     ctx.emit(moduli)
 }
 
@@ -464,6 +466,7 @@ fn ladder_from<const D: usize>(
     mut slope: Option<f64>,
     (rows, n_changes): Recorded<'_>,
     first_dphi: f64,
+    mut family_prev: Option<(f64, f64)>,
 ) -> Result<(), ProtocolError> {
     let p = &ctx.params.protocol;
     let walking = p.mode == ProtocolMode::Newton && p.bracket_changes;
@@ -472,6 +475,7 @@ fn ladder_from<const D: usize>(
     // skipped) and the changes found since the last ladder state.
     let mut walker: Option<LabeledState<D>> = None;
     let mut path = Path::default();
+    let mut walk_tangent: Option<Option<crate::elastic::NextEvent<D>>> = None;
     for (k, &target) in targets.iter().enumerate().skip(start) {
         let below = match &prev {
             Some(Below::Ladder(l, _) | Below::Switched(l)) => {
@@ -484,12 +488,28 @@ fn ladder_from<const D: usize>(
             _ => 0,
         };
         let last = k + 1 == targets.len();
-        let (r, window_missed) = match below {
+        let (r, window_missed, factored) = match below {
             Some(b) if walking => {
-                let leg =
-                    walk_to_target(ctx, &b, target, k as u32, from_index, n_changes, &mut path)?;
+                let leg = walk_to_target(
+                    ctx,
+                    &b,
+                    target,
+                    k as u32,
+                    from_index,
+                    n_changes,
+                    &mut path,
+                    Start {
+                        family_prev: family_prev.filter(|_| walker.is_none()),
+                        tangent: if walker.is_none() {
+                            walk_tangent.take()
+                        } else {
+                            None
+                        },
+                        ladder: walker.is_none() && matches!(prev, Some(Below::Ladder(..))),
+                    },
+                )?;
                 match leg {
-                    LegEnd::Reached(acc) => (acc, false),
+                    LegEnd::Reached(acc, factored) => (acc, false, factored),
                     // A change carried P past this target: the walk goes on
                     // to the next one from the state after it; past the last
                     // one that state is recorded, flagged.
@@ -500,6 +520,7 @@ fn ladder_from<const D: usize>(
                             accepted: after.state,
                         },
                         true,
+                        None,
                     ),
                     LegEnd::Passed(after) => {
                         skipped += 1;
@@ -531,7 +552,8 @@ fn ladder_from<const D: usize>(
                     phase: msg::Phase::Ladder,
                     target_index: k as u32,
                 };
-                accept(reach_target(ctx, &current, search)?)
+                let (acc, missed) = accept(reach_target(ctx, &current, search)?);
+                (acc, missed, None)
             }
         };
         walker = None;
@@ -542,12 +564,21 @@ fn ladder_from<const D: usize>(
             target_index: k as u32,
             pressure_target: target,
         };
-        let mut state = ctx.state_message(&r.accepted, label);
+        let (mut state, moduli, factored) = ctx.state_moduli_factored(&r.accepted, label, factored);
+        // The next walk starts from this state with its tangent, from the
+        // same factorization.
+        walk_tangent = walking.then(|| {
+            crate::elastic::next_event_factored(
+                &r.accepted.packing,
+                &mut ctx.field,
+                &r.accepted.obs,
+                &factored,
+            )
+        });
         state.window_missed = window_missed;
         state.targets_skipped = skipped;
         skipped = 0;
         ctx.emit(state)?;
-        let moduli = ctx.moduli(&r.accepted, label);
         rows.push(StateRow {
             index: k,
             target,
@@ -613,6 +644,14 @@ fn ladder_from<const D: usize>(
         if let Some(row) = rows.last_mut() {
             row.changes_below = changes_below;
         }
+        // The previous ladder state is on this state's family when no
+        // change lies between them (the walk's first step uses it).
+        family_prev = match &prev {
+            Some(Below::Ladder(l, _)) if changes_below == 0 => {
+                Some((l.state.phi(), l.state.pressure()))
+            }
+            _ => None,
+        };
         ctx.flush()?;
         current = here.state.clone();
         prev = Some(Below::Ladder(here, k as u64));

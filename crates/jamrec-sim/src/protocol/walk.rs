@@ -45,7 +45,7 @@ use super::refine::{
 };
 use super::state::LabeledState;
 use super::{ProtocolError, RelaxedState};
-use crate::elastic::{NewtonStatus, NextEvent};
+use crate::elastic::{Factored, NewtonStatus, NextEvent};
 use crate::energy::ContactNetwork;
 use crate::msg;
 
@@ -55,8 +55,10 @@ use crate::msg;
     reason = "one outcome per target, matched at once and never stored in bulk"
 )]
 pub enum LegEnd<const D: usize> {
-    /// The target reached on the path: the ladder state.
-    Reached(Acceptance<D>),
+    /// The target reached on the path: the ladder state, with the
+    /// factorization its stability was checked with (for its soft spots
+    /// and moduli).
+    Reached(Acceptance<D>, Option<Factored<D>>),
     /// A change carried P to or past the target: the state after it, from
     /// which the walk to the next target starts.
     Passed(LabeledState<D>),
@@ -105,9 +107,59 @@ fn power_step(phi: f64, p: f64, b: f64, aim: f64, alpha: f64) -> Option<f64> {
     (d.is_finite() && d > 0.0).then_some(d)
 }
 
+/// The step in phi from a state at `phi` (pressure `p`, bulk modulus `b`)
+/// to pressure `aim` on its family, quadratic in `y = P^(1/(alpha-1))`
+/// through an earlier state `(phi_0, p_0)` of the same family (the
+/// previous ladder state): `y` is linear in phi near onset, and its
+/// curvature, measured between two ladder states, makes the first trial of
+/// a target land in its window (a linear step leaves about 1e-5 relative
+/// at the golden run's targets, and takes a second trial). `None` where
+/// the parabola does not reach the aim ahead.
+fn quadratic_step(
+    phi: f64,
+    p: f64,
+    b: f64,
+    (phi_0, p_0): (f64, f64),
+    aim: f64,
+    alpha: f64,
+) -> Option<f64> {
+    if !(b > 0.0 && b.is_finite() && p > 0.0 && p_0 > 0.0 && phi_0 < phi) {
+        return None;
+    }
+    let e = 1.0 / (alpha - 1.0);
+    let (y, y0, ya) = (p.powf(e), p_0.powf(e), aim.powf(e));
+    let slope = e * y / p * b / phi;
+    let h = phi_0 - phi;
+    let c = (y0 - y - slope * h) / (h * h);
+    let dy = ya - y;
+    let disc = slope * slope + 4.0 * c * dy;
+    // A NaN discriminant is not a real root either.
+    if disc.is_nan() || disc < 0.0 {
+        return None;
+    }
+    let d = 2.0 * dy / (slope + disc.sqrt());
+    (d.is_finite() && d > 0.0).then_some(d)
+}
+
+/// What the walk knows of its starting state.
+pub struct Start<const D: usize> {
+    /// The `(phi, P)` of an earlier state of its family (the ladder state
+    /// before it, when no change lies between), for the first step's
+    /// curvature.
+    pub family_prev: Option<(f64, f64)>,
+    /// Its tangent, when the caller has it.
+    pub tangent: Option<Option<NextEvent<D>>>,
+    /// It is a ladder state: its tangent comes from the factorization its
+    /// moduli were computed with and counted in (a resumed run recomputes
+    /// it without counting it, so that it counts what the uninterrupted
+    /// run did).
+    pub ladder: bool,
+}
+
 /// Walks from `from` to `target` (ladder index `k`) as the module docs
 /// say; the changes found go to `path.pending`, labelled from ladder state
 /// `from_index`, numbered from `*change_index` on.
+#[allow(clippy::too_many_arguments)]
 pub fn walk_to_target<const D: usize>(
     ctx: &mut Context<'_, D>,
     from: &LabeledState<D>,
@@ -116,7 +168,9 @@ pub fn walk_to_target<const D: usize>(
     from_index: u64,
     change_index: &mut u64,
     path: &mut Path,
+    start: Start<D>,
 ) -> Result<LegEnd<D>, ProtocolError> {
+    let family_prev = start.family_prev;
     let p = &ctx.params.protocol;
     let (zeta, dphi_cap, max_trials) = (p.zeta, p.dphi_initial, p.max_steps_per_target);
     let alpha = ctx.params.alpha;
@@ -137,7 +191,9 @@ pub fn walk_to_target<const D: usize>(
     let mut retried = false;
     let mut band =
         crate::energy::band_pairs(&a.state.packing, &mut ctx.field, &a.state.obs.rattler);
-    let mut next: Option<Option<NextEvent<D>>> = None;
+    let mut next: Option<Option<NextEvent<D>>> = start.tangent;
+    // The starting ladder state's tangent is counted with its moduli.
+    let mut counted_elsewhere = start.ladder;
     let mut trials = 0u64;
     // The last state of a's family with B > 0, and whether the family's
     // pressure maximum has been located since it turned (B < 0).
@@ -194,10 +250,11 @@ pub fn walk_to_target<const D: usize>(
                 crate::elastic::next_event(&a.state.packing, &mut ctx.field, &a.state.obs)
             })
             .clone();
-        if fresh {
+        if fresh && !counted_elsewhere {
             ctx.counters.factorizations += 1;
             owed += 1;
         }
+        counted_elsewhere = false;
         let bulk = tangent.as_ref().map_or(f64::NAN, |e| e.bulk);
         if bulk > 0.0 {
             rising = Some(a.clone());
@@ -228,12 +285,19 @@ pub fn walk_to_target<const D: usize>(
                 }
             }
         }
-        // Towards the window's middle.
+        // Towards the window's middle; from `from` itself, through the
+        // curvature its family showed since the ladder state before.
+        let first = trials == 0;
         let to_target = match over {
             Some(o) => regula_falsi(&a.state, o, target, zeta),
             None => tangent
                 .as_ref()
-                .and_then(|e| power_step(pa, press, e.bulk, aim, alpha))
+                .and_then(|e| {
+                    family_prev
+                        .filter(|_| first)
+                        .and_then(|q| quadratic_step(pa, press, e.bulk, q, aim, alpha))
+                        .or_else(|| power_step(pa, press, e.bulk, aim, alpha))
+                })
                 .map_or((2.0 * last_dphi).min(dphi_cap), |d| {
                     d.min(4.0 * last_dphi.max(1e-3 * dphi_cap))
                 })
@@ -256,6 +320,7 @@ pub fn walk_to_target<const D: usize>(
         let phi = pa + dphi;
         let t = family_trial(ctx, &a.state, tangent.as_ref(), phi, &band);
         let (mut trial, on_a) = (t.trial, t.on_a);
+        let (factored, next_here) = (t.factored, t.next);
         trial.factorizations += std::mem::take(&mut owed);
         trials += 1;
         let pt = trial.pressure();
@@ -279,11 +344,14 @@ pub fn walk_to_target<const D: usize>(
             },
         ))?;
         if accepted {
-            return Ok(LegEnd::Reached(Acceptance {
-                accepted: trial,
-                last_overshoot: over,
-                step,
-            }));
+            return Ok(LegEnd::Reached(
+                Acceptance {
+                    accepted: trial,
+                    last_overshoot: over,
+                    step,
+                },
+                factored,
+            ));
         }
         if on_a {
             if pt <= target {
@@ -293,7 +361,7 @@ pub fn walk_to_target<const D: usize>(
                     target: a.target,
                     step,
                 };
-                next = None;
+                next = next_here;
                 retried = false;
             } else {
                 over = Some((trial.phi(), pt));
@@ -331,22 +399,64 @@ pub fn walk_to_target<const D: usize>(
                 && (b.state.phi() - phi).abs() <= 64.0 * f64::EPSILON * phi
         });
         if undoes_last {
+            // Relaxed from a finite step past it, the packing goes to a
+            // third network (an instability), or back to the one before
+            // the last change, stable above this phi: the last change's
+            // pair touched and parted within ulps (a tangential contact at
+            // the rounding level, seen or not depending on where the
+            // trials fall). That is no change of the family: the last
+            // change is taken back (when it is still to be emitted) and
+            // the walk goes on from the state reached.
             let before = path.last.as_ref().map(|l| l.0.clone()).unwrap_or_default();
-            let (up, steps) = escape(
+            let (up, steps, back) = escape(
                 ctx,
                 &a,
                 (pa + dphi_cap, target),
                 *change_index as u32,
                 &|net| *net != net_a && *net != before,
                 false,
+                Some(&before),
             )?;
             refined.steps += steps;
             refined.escape_tries += steps;
+            refined.cause = Cause::UnstableSuccessor;
+            let touch = back
+                && path
+                    .pending
+                    .last()
+                    .is_some_and(|c| c.change_index + 1 == *change_index);
+            if let (Some(u), true) = (&up, touch) {
+                let dropped = path.pending.pop().expect("the last change is pending");
+                *change_index -= 1;
+                // Its moduli's factorizations count with the next trial.
+                owed += dropped.pressure_max_factorizations
+                    + [&dropped.lower_moduli, &dropped.upper_moduli]
+                        .into_iter()
+                        .flatten()
+                        .map(|m| m.factorizations)
+                        .sum::<u32>();
+                path.last = None;
+                ctx.counters.bracket_time += t0.elapsed();
+                a = LabeledState {
+                    target: a.target,
+                    ..u.clone()
+                };
+                (over, shrink, next, retried) = (None, None, None, false);
+                (rising, max_checked) = (None, false);
+                band = crate::energy::band_pairs(
+                    &a.state.packing,
+                    &mut ctx.field,
+                    &a.state.obs.rattler,
+                );
+                continue;
+            }
             if let Some(u) = up {
                 b = u;
                 refined.escaped = true;
+                if back {
+                    refined.cause = Cause::Continuous;
+                }
             }
-            refined.cause = Cause::UnstableSuccessor;
         }
         let cut = Cut::new(a.clone(), b);
         let change = change_message(
@@ -390,5 +500,29 @@ mod tests {
             );
         }
         assert!(power_step(0.84, 1e-3, -1.0, 1e-2, 2.0).is_none());
+    }
+
+    #[test]
+    fn the_quadratic_step_is_exact_on_a_parabola_in_y() {
+        use super::quadratic_step;
+        // y = P^(1/(alpha-1)) = y1 (phi - phi_j) + c2 (phi - phi_j)^2: the
+        // step through an earlier point lands on the aim to rounding.
+        for alpha in [2.0, 2.5] {
+            let e = 1.0 / (alpha - 1.0);
+            let (phi_j, y1, c2) = (0.84, 0.5, 3.0);
+            let y = |phi: f64| y1 * (phi - phi_j) + c2 * (phi - phi_j).powi(2);
+            let p = |phi: f64| y(phi).powf(1.0 / e);
+            let (phi0, phi) = (0.8402, 0.8405);
+            // dP/dphi = (1/e) y^(1/e - 1) y'; B = phi dP/dphi.
+            let dy = y1 + 2.0 * c2 * (phi - phi_j);
+            let b = phi * (1.0 / e) * y(phi).powf(1.0 / e - 1.0) * dy;
+            let aim = p(0.8409);
+            let d = quadratic_step(phi, p(phi), b, (phi0, p(phi0)), aim, alpha).unwrap();
+            assert!(
+                (phi + d - 0.8409).abs() < 1e-12,
+                "alpha {alpha}: {}",
+                phi + d
+            );
+        }
     }
 }
