@@ -616,6 +616,7 @@ fn ladder_from<const D: usize>(
                 .and_then(|o| secant((here.state.phi(), here.state.pressure()), o));
         }
         if walking {
+            path.ladder_state_reached();
             changes_below = path.pending.len() as u64;
             for mut change in path.pending.drain(..) {
                 // A change below the first ladder state (from the switched

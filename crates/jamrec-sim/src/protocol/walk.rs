@@ -73,7 +73,23 @@ pub struct Path {
     /// is set when that state is recorded).
     pub pending: Vec<msg::ContactChange>,
     last: Option<(ContactNetwork, f64)>,
+    /// Changes taken back (touches) since the last ladder state.
+    touches: u32,
 }
+
+impl Path {
+    /// A ladder state ends the interval: its touches are forgotten.
+    pub fn ladder_state_reached(&mut self) {
+        self.touches = 0;
+    }
+}
+
+/// Most touches taken back between two ladder states. A pair that keeps
+/// touching and parting at the rounding level (a contact held at zero
+/// force over a range of phi: 2D N = 256 seed 8 touched one pair 20,000
+/// times over 1e-8 in phi) is then crossed as an instability: FIRE from a
+/// finite step past it decides, as before touches were taken back.
+pub const MAX_TOUCHES: u32 = 8;
 
 /// The upper bound a trial off `a`'s family gives the refinement.
 pub fn upper_bound<const D: usize>(
@@ -415,7 +431,7 @@ pub fn walk_to_target<const D: usize>(
                 *change_index as u32,
                 &|net| *net != net_a && *net != before,
                 false,
-                Some(&before),
+                (path.touches < MAX_TOUCHES).then_some(&before),
             )?;
             refined.steps += steps;
             refined.escape_tries += steps;
@@ -427,6 +443,7 @@ pub fn walk_to_target<const D: usize>(
                     .is_some_and(|c| c.change_index + 1 == *change_index);
             if let (Some(u), true) = (&up, touch) {
                 let dropped = path.pending.pop().expect("the last change is pending");
+                path.touches += 1;
                 *change_index -= 1;
                 // Its moduli's factorizations count with the next trial.
                 owed += dropped.pressure_max_factorizations
