@@ -90,7 +90,7 @@ pub fn locate_change<const D: usize>(
         target: 0.0,
         step: 0,
     };
-    let upper = upper_bound(&ctx, &a.state, trial, 0.0, phi_max);
+    let upper = upper_bound(&ctx, &a.state, trial, 0.0, phi_max, true);
     let (refinement, located) = refine_in_phi(&mut ctx, &mut a, upper, 0)?;
     Ok(located.map(|b| LocatedChange {
         lower: a.state,

@@ -253,7 +253,7 @@ fn escape_above<const D: usize>(
         target_index,
         &|net| *net != net_a,
         fold,
-        Some(&net_a),
+        upper.allow_back.then_some(&net_a),
     )?;
     out.steps += steps;
     out.escape_tries += steps;
@@ -361,6 +361,10 @@ pub struct Upper<const D: usize> {
     pub target: f64,
     /// Most packing fraction an escape past an instability steps to.
     pub escape_limit: f64,
+    /// An escape that finds `a`'s network again, stable, may end the
+    /// search there (the family goes on); otherwise it steps on to another
+    /// network.
+    pub allow_back: bool,
 }
 
 /// One trial of a family: `a` compressed to `phi` along `next`'s tangent

@@ -75,12 +75,16 @@ pub struct Path {
     last: Option<(ContactNetwork, f64)>,
     /// Changes taken back (touches) since the last ladder state.
     touches: u32,
+    /// Refinements that found the family going on past their bound since
+    /// the last ladder state.
+    backs: u32,
 }
 
 impl Path {
     /// A ladder state ends the interval: its touches are forgotten.
     pub fn ladder_state_reached(&mut self) {
         self.touches = 0;
+        self.backs = 0;
     }
 }
 
@@ -98,6 +102,7 @@ pub fn upper_bound<const D: usize>(
     trial: RelaxedState<D>,
     target: f64,
     escape_limit: f64,
+    allow_back: bool,
 ) -> Upper<D> {
     let converged = trial.newton == Some(NewtonStatus::Converged);
     let same = ctx.bracket_network(&trial) == ctx.bracket_network(a);
@@ -107,6 +112,7 @@ pub fn upper_bound<const D: usize>(
         past: (converged && !same).then_some(trial),
         target,
         escape_limit,
+        allow_back,
     }
 }
 
@@ -397,10 +403,22 @@ pub fn walk_to_target<const D: usize>(
         // Off a's family: the event below this trial.
         let t0 = Instant::now();
         let net_a = ctx.bracket_network(&a.state);
-        let upper = upper_bound(ctx, &a.state, trial, target, phi.max(pa + dphi_cap));
+        // Found back on its own network past a bound at most MAX_TOUCHES
+        // times per interval (a family that FIRE finds stable ulps above
+        // where Newton on it fails creeps on by ulps otherwise: 2D N = 512
+        // seed 6); then escapes step on to another network.
+        let upper = upper_bound(
+            ctx,
+            &a.state,
+            trial,
+            target,
+            phi.max(pa + dphi_cap),
+            path.backs < MAX_TOUCHES,
+        );
         let (mut refined, located) = refine_in_phi(ctx, &mut a, upper, *change_index as u32)?;
         let Some(mut b) = located else {
             // Stable on N_a up to the bound after all: go on from there.
+            path.backs += 1;
             ctx.counters.bracket_time += t0.elapsed();
             (over, next, retried) = (None, None, false);
             continue;
