@@ -199,89 +199,77 @@ impl RerunSink {
         let image_colors: Vec<rerun::Color> = sc.image_of.iter().map(|&i| sc.colors[i]).collect();
         let image_widths: Vec<f32> = sc.segment_image_of.iter().map(|&k| sc.widths[k]).collect();
         let l = sc.cell.box_len as f32;
-        let entities: [(&str, Box<dyn rerun::AsComponents>); 5] = if self.dim == 3 {
-            let points = |c: &[periodic::Point], r: Vec<f32>, col: Vec<rerun::Color>| {
-                Box::new(
-                    rerun::Points3D::new(c.iter().map(xyz))
-                        .with_radii(r)
-                        .with_colors(col),
-                )
-            };
-            let strips = |s: &[[periodic::Point; 2]], w: Vec<f32>| {
-                Box::new(
-                    rerun::LineStrips3D::new(s.iter().map(|s| s.map(|p| xyz(&p))))
-                        .with_radii(w)
-                        .with_colors([scene::RED]),
-                )
-            };
-            [
-                (
-                    "packing/particles",
-                    points(&sc.centres, sc.radii.clone(), sc.colors.clone()),
-                ),
-                (
-                    "packing/images/particles",
-                    points(&sc.image_centres, image_radii, image_colors),
-                ),
-                ("packing/contacts", strips(&sc.segments, sc.widths.clone())),
-                (
-                    "packing/images/contacts",
-                    strips(&sc.segment_images, image_widths),
-                ),
-                (
-                    "packing/box",
+        type Layer = Box<dyn rerun::AsComponents>;
+        type PointsOf<'a> =
+            Box<dyn Fn(&[periodic::Point], Vec<f32>, Vec<rerun::Color>) -> Layer + 'a>;
+        type StripsOf<'a> = Box<dyn Fn(&[[periodic::Point; 2]], Vec<f32>) -> Layer + 'a>;
+        let (points, strips, frame): (PointsOf<'_>, StripsOf<'_>, Layer) = if self.dim == 3 {
+            (
+                Box::new(|c, r, col| {
                     Box::new(
-                        rerun::Boxes3D::from_mins_and_sizes([[0.0f32; 3]], [[l, l, l]])
-                            .with_colors([scene::FRAME]),
-                    ),
+                        rerun::Points3D::new(c.iter().map(xyz))
+                            .with_radii(r)
+                            .with_colors(col),
+                    )
+                }),
+                Box::new(|s, w| {
+                    Box::new(
+                        rerun::LineStrips3D::new(s.iter().map(|s| s.map(|p| xyz(&p))))
+                            .with_radii(w)
+                            .with_colors([scene::RED]),
+                    )
+                }),
+                Box::new(
+                    rerun::Boxes3D::from_mins_and_sizes([[0.0f32; 3]], [[l, l, l]])
+                        .with_colors([scene::FRAME]),
                 ),
-            ]
+            )
         } else {
-            let points = |c: &[periodic::Point], r: Vec<f32>, col: Vec<rerun::Color>| {
-                Box::new(
-                    rerun::Points2D::new(c.iter().map(xy))
-                        .with_radii(r)
-                        .with_colors(col),
-                )
-            };
-            // Above the disks (default draw order 30), so the network shows.
-            let strips = |s: &[[periodic::Point; 2]], w: Vec<f32>| {
-                Box::new(
-                    rerun::LineStrips2D::new(s.iter().map(|s| s.map(|p| xy(&p))))
-                        .with_radii(w)
-                        .with_colors([scene::RED])
-                        .with_draw_order(40.0),
-                )
-            };
             // The Lees-Edwards cell [0, L)^2, over everything: inside it the
             // picture is periodic (the image across the top and bottom edges
             // is shifted by gamma L in x).
             let outline = vec![[0.0, 0.0], [l, 0.0], [l, l], [0.0, l], [0.0, 0.0]];
-            [
-                (
-                    "packing/particles",
-                    points(&sc.centres, sc.radii.clone(), sc.colors.clone()),
-                ),
-                (
-                    "packing/images/particles",
-                    points(&sc.image_centres, image_radii, image_colors),
-                ),
-                ("packing/contacts", strips(&sc.segments, sc.widths.clone())),
-                (
-                    "packing/images/contacts",
-                    strips(&sc.segment_images, image_widths),
-                ),
-                (
-                    "packing/box",
+            (
+                Box::new(|c, r, col| {
                     Box::new(
-                        rerun::LineStrips2D::new([outline])
-                            .with_colors([scene::FRAME])
-                            .with_radii([0.02])
-                            .with_draw_order(50.0),
-                    ),
+                        rerun::Points2D::new(c.iter().map(xy))
+                            .with_radii(r)
+                            .with_colors(col),
+                    )
+                }),
+                // Above the disks (default draw order 30), so the network shows.
+                Box::new(|s, w| {
+                    Box::new(
+                        rerun::LineStrips2D::new(s.iter().map(|s| s.map(|p| xy(&p))))
+                            .with_radii(w)
+                            .with_colors([scene::RED])
+                            .with_draw_order(40.0),
+                    )
+                }),
+                Box::new(
+                    rerun::LineStrips2D::new([outline])
+                        .with_colors([scene::FRAME])
+                        .with_radii([0.02])
+                        .with_draw_order(50.0),
                 ),
-            ]
+            )
         };
+        let entities: [(&str, Layer); 5] = [
+            (
+                "packing/particles",
+                points(&sc.centres, sc.radii.clone(), sc.colors.clone()),
+            ),
+            (
+                "packing/images/particles",
+                points(&sc.image_centres, image_radii, image_colors),
+            ),
+            ("packing/contacts", strips(&sc.segments, sc.widths.clone())),
+            (
+                "packing/images/contacts",
+                strips(&sc.segment_images, image_widths),
+            ),
+            ("packing/box", frame),
+        ];
         for (entity, archetype) in entities {
             self.rec.log(entity, archetype.as_ref()).map_err(rerr)?;
         }

@@ -120,28 +120,9 @@ pub fn saddle_push<const D: usize>(
 ) -> Option<FoldPush<D>> {
     let bb = Backbone::new(obs, packing.sim_box.volume());
     let lu = super::hessian::PinnedLu::new(&bb)?;
-    let mut v: Vec<Vector<D>> = super::tangent::start_vector(&bb);
-    let mut lambda = f64::NAN;
-    for _ in 0..SADDLE_ITERATIONS {
-        let norm = v.iter().map(|x| x.norm_squared()).sum::<f64>().sqrt();
-        if !(norm > 0.0 && norm.is_finite()) {
-            return None;
-        }
-        for x in &mut v {
-            *x /= norm;
-        }
-        let mv = super::tangent::hessian_times(&bb, &v);
-        let rq: f64 = v.iter().zip(&mv).map(|(a, b)| a.dot(b)).sum();
-        let done = lambda.is_finite() && (rq - lambda).abs() <= 1e-10 * rq.abs();
-        lambda = rq;
-        if done {
-            break;
-        }
-        let mut w = lu.solve(&v);
-        super::hessian::project_out_translations(&mut w, &bb.rattler);
-        v = w;
-    }
-    let norm = v.iter().map(|x| x.norm_squared()).sum::<f64>().sqrt();
+    let (lambda, mode, _) =
+        super::tangent::inverse_iteration(&bb, &|v| lu.solve(v), SADDLE_ITERATIONS, 1e-10);
+    let norm = mode.iter().map(|x| x.norm_squared()).sum::<f64>().sqrt();
     let (overlap_sum, count) = obs.backbone.iter().fold((0.0, 0usize), |(s, n), &k| {
         let c = &obs.contacts[k];
         (s + (c.sigma - c.r), n + 1)
@@ -149,7 +130,6 @@ pub fn saddle_push<const D: usize>(
     if !(lambda < 0.0 && norm > 0.0) || count == 0 {
         return None;
     }
-    let mode: Vec<Vector<D>> = v.iter().map(|x| *x / norm).collect();
     let largest = mode.iter().map(|v| v.norm()).fold(0.0, f64::max);
     let along: f64 = mode.iter().zip(motion).map(|(v, m)| v.dot(m)).sum();
     let sign = if along < 0.0 { -1.0 } else { 1.0 };

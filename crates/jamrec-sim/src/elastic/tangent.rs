@@ -53,7 +53,7 @@ pub fn family_tangent<const D: usize>(
 }
 
 /// `M v` with the unpinned backbone Hessian.
-pub(super) fn hessian_times<const D: usize>(bb: &Backbone<D>, v: &[Vector<D>]) -> Vec<Vector<D>> {
+fn hessian_times<const D: usize>(bb: &Backbone<D>, v: &[Vector<D>]) -> Vec<Vector<D>> {
     let mut out = vec![Vector::<D>::zeros(); v.len()];
     for (c, k) in bb.contacts.iter().zip(&bb.stiffness) {
         let f = k * (v[c.i] - v[c.j]);
@@ -69,7 +69,7 @@ fn dot<const D: usize>(a: &[Vector<D>], b: &[Vector<D>]) -> f64 {
 
 /// A deterministic start for the eigensolvers, with components on every
 /// backbone degree of freedom (zero on rattlers), translations projected out.
-pub(super) fn start_vector<const D: usize>(bb: &Backbone<D>) -> Vec<Vector<D>> {
+fn start_vector<const D: usize>(bb: &Backbone<D>) -> Vec<Vector<D>> {
     let mut v: Vec<Vector<D>> = (0..bb.n_particles())
         .map(|p| {
             if bb.rattler[p] {
@@ -94,6 +94,19 @@ pub fn lowest_eigenvalue<const D: usize>(
     max_iterations: u32,
     rel_tol: f64,
 ) -> (f64, Vec<Vector<D>>, u32) {
+    inverse_iteration(bb, &|v| factor.solve(v), max_iterations, rel_tol)
+}
+
+/// Inverse iteration on the backbone Hessian with `solve` (`M_pinned^-1`,
+/// by whichever factorization), translations projected out, from the
+/// deterministic start: the eigenpair whose eigenvalue is nearest zero.
+/// Returns `(lambda, mode, iterations)` as [`lowest_eigenvalue`].
+pub(super) fn inverse_iteration<const D: usize>(
+    bb: &Backbone<D>,
+    solve: &dyn Fn(&[Vector<D>]) -> Vec<Vector<D>>,
+    max_iterations: u32,
+    rel_tol: f64,
+) -> (f64, Vec<Vector<D>>, u32) {
     let mut v = start_vector(bb);
     let mut lambda = f64::NAN;
     let mut it = 0;
@@ -113,7 +126,7 @@ pub fn lowest_eigenvalue<const D: usize>(
         if done {
             break;
         }
-        let mut w = factor.solve(&v);
+        let mut w = solve(&v);
         project_out_translations(&mut w, &bb.rattler);
         v = w;
     }

@@ -488,7 +488,7 @@ fn ladder_from<const D: usize>(
             _ => 0,
         };
         let last = k + 1 == targets.len();
-        let (r, window_missed, factored) = match below {
+        let (r, window_missed, factored, reached_tangent) = match below {
             Some(b) if walking => {
                 let leg = walk_to_target(
                     ctx,
@@ -509,7 +509,7 @@ fn ladder_from<const D: usize>(
                     },
                 )?;
                 match leg {
-                    LegEnd::Reached(acc, factored) => (acc, false, factored),
+                    LegEnd::Reached(acc, factored, tangent) => (acc, false, factored, tangent),
                     // A change carried P past this target: the walk goes on
                     // to the next one from the state after it; past the last
                     // one that state is recorded, flagged.
@@ -520,6 +520,7 @@ fn ladder_from<const D: usize>(
                             accepted: after.state,
                         },
                         true,
+                        None,
                         None,
                     ),
                     LegEnd::Passed(after) => {
@@ -553,7 +554,7 @@ fn ladder_from<const D: usize>(
                     target_index: k as u32,
                 };
                 let (acc, missed) = accept(reach_target(ctx, &current, search)?);
-                (acc, missed, None)
+                (acc, missed, None, None)
             }
         };
         walker = None;
@@ -566,15 +567,19 @@ fn ladder_from<const D: usize>(
         };
         let (mut state, moduli, factored) = ctx.state_moduli_factored(&r.accepted, label, factored);
         // The next walk starts from this state with its tangent, from the
-        // same factorization.
-        walk_tangent = walking.then(|| {
-            crate::elastic::next_event_factored(
-                &r.accepted.packing,
-                &mut ctx.field,
-                &r.accepted.obs,
-                &factored,
-            )
-        });
+        // same factorization (already computed when a walk trial reached it).
+        walk_tangent = if walking {
+            Some(reached_tangent.unwrap_or_else(|| {
+                crate::elastic::next_event_factored(
+                    &r.accepted.packing,
+                    &mut ctx.field,
+                    &r.accepted.obs,
+                    &factored,
+                )
+            }))
+        } else {
+            None
+        };
         state.window_missed = window_missed;
         state.targets_skipped = skipped;
         skipped = 0;

@@ -57,8 +57,12 @@ use crate::msg;
 pub enum LegEnd<const D: usize> {
     /// The target reached on the path: the ladder state, with the
     /// factorization its stability was checked with (for its soft spots
-    /// and moduli).
-    Reached(Acceptance<D>, Option<Factored<D>>),
+    /// and moduli) and the tangent computed from it (for the next walk).
+    Reached(
+        Acceptance<D>,
+        Option<Factored<D>>,
+        Option<Option<NextEvent<D>>>,
+    ),
     /// A change carried P to or past the target: the state after it, from
     /// which the walk to the next target starts.
     Passed(LabeledState<D>),
@@ -373,6 +377,7 @@ pub fn walk_to_target<const D: usize>(
                     step,
                 },
                 factored,
+                next_here,
             ));
         }
         if on_a {
