@@ -17,7 +17,12 @@ the recordings only):
   change above 10 %, and the median of the largest shares;
 - <G>, <G_f>, <G_r> and the ratios <G_r>/<G>, |<G_f>|/<G> at the top
   target (claim 12 of CLAIMS.md: at large P both contribute and
-  <G> < <G_r>).
+  <G> < <G_r>);
+- the same for the fitted variant of DeltaG (each side from its family's
+  fit at the same P, `g_r_fit`), and the difference of the two <G_r> in
+  units of their combined SE at P = 1e-4 and at the top target;
+- the changes that carry the largest |DeltaG|, with their cause, so that a
+  heavy tail can be traced to its states.
 """
 
 import json
@@ -100,11 +105,30 @@ def main(argv):
             f"above 10 % in {above} of {len(shares)} trajectories"
         )
         r = rows[-1]
-        g, gf, gr = r["g"], r["g_f"], r["g_r"]
-        print(
-            f"  top target: <G> {g:.4e} +- {r['g_se']:.1e}, <G_f> {gf:.4e} +- {r['g_f_se']:.1e}, "
-            f"<G_r> {gr:.4e} +- {r['g_r_se']:.1e}; <G_r>/<G> {gr / g:.2f}, |<G_f>|/<G> {abs(gf) / g:.2f}"
-        )
+        g = r["g"]
+        for tag, kf, kr in (("states", "g_f", "g_r"), ("fits", "g_f_fit", "g_r_fit")):
+            gf, gr = r[kf], r[kr]
+            print(
+                f"  top target, DeltaG from {tag}: <G> {g:.4e} +- {r['g_se']:.1e}, <G_f> {gf:.4e} +- {r[kf + '_se']:.1e}, "
+                f"<G_r> {gr:.4e} +- {r[kr + '_se']:.1e}; <G_r>/<G> {gr / g:.2f}, |<G_f>|/<G> {abs(gf) / g:.2f}"
+            )
+        for target in (1e-4, top):
+            q = at(rows, target)
+            se = math.hypot(q["g_r_se"], q["g_r_fit_se"])
+            diff = (q["g_r"] - q["g_r_fit"]) / se if se > 0 else float("nan")
+            print(f"  P = {q['target']:.3g}: <G_r> - <G_r^fit> = {q['g_r'] - q['g_r_fit']:.3e} ({diff:.2f} combined SE)")
+        big = sorted(
+            (
+                (abs(c["delta_g"]), os.path.basename(t["path"]), c["change_index"], c["kind"], c["cause"], c["delta_g"], c.get("delta_g_fit"))
+                for t in changes
+                for c in t.get("changes", [])
+                if c.get("delta_g") is not None and math.isfinite(c["delta_g"])
+            ),
+            reverse=True,
+        )[:5]
+        for _, path, k, kind, cause, dg, dgf in big:
+            fit = f"{dgf:.3g}" if dgf is not None else "nan"
+            print(f"  large: {path} change {k} {kind} ({cause}): DeltaG {dg:.3g}, fitted {fit}")
     return 0
 
 

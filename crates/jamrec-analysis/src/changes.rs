@@ -260,19 +260,60 @@ pub struct ClassifiedChange {
     /// `c_v = u / (|Delta ln phi| max|x|)`: the same displacement per unit
     /// width (the width rule's statistic).
     pub continuity_velocity: f64,
-    /// `DeltaG = G(P*+) - G(P*-)`. For a jump (or an unresolved change)
-    /// whose lower end lies past its family's pressure maximum (`B < 0`, on
-    /// the way to a fold) and whose recording holds that family's state at
-    /// the maximum (format 1.3, `lower_pressure_max`), `G(P*-)` is taken
-    /// there: that is where a pressure-controlled protocol leaves the family,
-    /// and `G` is finite there, while it runs to minus infinity at the fold
-    /// (issue 18 item 5). Otherwise from the bracket's end states.
+    /// `DeltaG = G(P*+) - G(P*-)`, each side taken where a
+    /// pressure-controlled protocol (the paper's bisection in P included)
+    /// sees its family (issue 18 item 5; [`g_before`](Self::g_before),
+    /// [`g_after`](Self::g_after)). When the family above is never visited
+    /// under pressure control (it folds before its `B` turns positive), the
+    /// change's jump is carried by the next change
+    /// ([`delta_g_carried`](Self::delta_g_carried)): this one is NaN and
+    /// the next one's spans both, from this one's `G(P*-)`. NaN also when a
+    /// side is unknown (its moduli unusable, or a lower end past its
+    /// maximum with no maximum recorded).
     pub delta_g: f64,
-    /// `G(upper end) - G(lower end)` whatever the lower end (equal to
-    /// `delta_g` unless `delta_g_at_pressure_max`).
+    /// `G(upper end) - G(lower end)` whatever the ends (equal to `delta_g`
+    /// when both sides are the bracket's ends).
     pub delta_g_lower_end: f64,
-    /// `delta_g` was taken from the lower family's pressure maximum.
+    /// `G(P*-)`: the lower end's `G`, or, when the lower end lies past its
+    /// family's pressure maximum (`B < 0`, on the way to a fold, where `G`
+    /// runs to minus infinity), `G` at that maximum (format 1.3,
+    /// `lower_pressure_max`), where a pressure-controlled protocol leaves
+    /// the family. NaN when unknown or never visited.
+    pub g_before: f64,
+    /// `G(P*+)`: the upper end's `G`, or, when the upper end has `B < 0`
+    /// (the new family begins just above a fold of its own), `G` of the
+    /// first state of the new family a pressure-controlled protocol visits:
+    /// at `P*` on its rising side (format 1.3, `upper_landing`). NaN when
+    /// unknown or never visited. Files written before `upper_landing`
+    /// (`landing_trials` = 0) keep the upper end.
+    pub g_after: f64,
+    /// `g_before` was taken at the lower family's pressure maximum.
     pub delta_g_at_pressure_max: bool,
+    /// `g_after` was taken at the new family's landing state.
+    pub delta_g_at_landing: bool,
+    /// The family above this change is never visited under pressure control
+    /// (recorded: its `B` stays negative up to its next event, format 1.3
+    /// `landing_trials` > 0 with no `upper_landing`).
+    pub unvisited_above: bool,
+    /// This change's jump and the next one's are one pressure-controlled
+    /// jump, carried by the next change's `delta_g` (set by [`changes`]
+    /// when the next change's lower end confirms the unvisited family: past
+    /// its maximum with none found).
+    pub delta_g_carried: bool,
+    /// `change_index` of the change whose `G(P*-)` this `delta_g` starts
+    /// from: this change's own, or the first of the changes carried into it.
+    pub delta_g_from: u64,
+    /// The variant of PHYSICS.md 7: each side from its own family's fit
+    /// `A P^e - B P` evaluated at the pressure where `g_before` was taken
+    /// (the lower end's `P*`, or the lower family's maximum); a side whose
+    /// family has no fit keeps its recorded state (`g_before`, `g_after`).
+    /// NaN where `delta_g` is (set by [`crate::decompose::fit_delta_g`];
+    /// NaN until then).
+    pub delta_g_fit: f64,
+    /// How many of the two sides of `delta_g_fit` come from a fit (0 to 2).
+    pub delta_g_fit_sides: u8,
+    /// The pressure at which `g_before` was taken (see `delta_g_fit`).
+    pub pressure_before: f64,
     /// The protocol's mechanical cause (format 1.3, Newton protocol):
     /// `continuous`, `fold`, `unstable_successor`, `collapse`, `rejamming`,
     /// `relaxed` (FIRE went past the event with no mechanism seen), or
@@ -522,18 +563,29 @@ pub fn classify(c: &msg::ContactChange, header: &msg::RunHeader) -> ClassifiedCh
             .map_or(f64::NAN, |m| m.g)
     };
     let delta_g_lower_end = g(&c.upper_moduli) - g(&c.lower_moduli);
-    let at_max = matches!(kind, ChangeKind::Jump | ChangeKind::Unresolved)
-        && c.lower_pressure_max_moduli.is_some();
     let past_max = usable_bulk(&c.lower_moduli) < 0.0;
-    let delta_g = if at_max {
-        g(&c.upper_moduli) - g(&c.lower_pressure_max_moduli)
-    } else if past_max && matches!(kind, ChangeKind::Jump | ChangeKind::Unresolved) {
+    // G(P*-): where a pressure-controlled protocol leaves the lower family.
+    let at_max = past_max && c.lower_pressure_max_moduli.is_some();
+    let g_before = if at_max {
+        g(&c.lower_pressure_max_moduli)
+    } else if past_max {
         // Past the maximum with no maximum recorded (an older recording, or
         // the continuation down did not reach it): the lower end's G is on
-        // the fold's divergence, not a modulus the family had. Unavailable.
+        // the fold's divergence, not a modulus the family had. Unknown.
         f64::NAN
     } else {
-        delta_g_lower_end
+        g(&c.lower_moduli)
+    };
+    // G(P*+): where a pressure-controlled protocol first meets the new one.
+    let before_max = usable_bulk(&c.upper_moduli) < 0.0;
+    let at_landing = before_max && c.upper_landing_moduli.is_some();
+    let unvisited = before_max && !at_landing && c.landing_trials > 0;
+    let g_after = if at_landing {
+        g(&c.upper_landing_moduli)
+    } else if unvisited {
+        f64::NAN
+    } else {
+        g(&c.upper_moduli)
     };
     let fold_distance = fold_distance(c.lower.as_ref(), c.lower_pressure_max.as_ref());
     ClassifiedChange {
@@ -556,9 +608,24 @@ pub fn classify(c: &msg::ContactChange, header: &msg::RunHeader) -> ClassifiedCh
         continuity_pressure: c_p,
         continuity_positions: c_x,
         continuity_velocity: velocity,
-        delta_g,
+        delta_g: g_after - g_before,
         delta_g_lower_end,
+        g_before,
+        g_after,
         delta_g_at_pressure_max: at_max,
+        delta_g_at_landing: at_landing,
+        unvisited_above: unvisited,
+        delta_g_carried: false,
+        delta_g_from: c.change_index,
+        delta_g_fit: f64::NAN,
+        delta_g_fit_sides: 0,
+        pressure_before: if at_max {
+            c.lower_pressure_max
+                .as_ref()
+                .map_or(f64::NAN, |s| s.pressure)
+        } else {
+            p_lo
+        },
         lower_past_pressure_max: past_max,
         fold_distance,
         lower_marginal: fold_distance <= 4.0 * phi_width.abs() + 16.0 * f64::EPSILON,
@@ -603,10 +670,31 @@ pub fn cause_name(cause: i32) -> &'static str {
     }
 }
 
-/// Classifies every change of a trajectory.
+/// Classifies every change of a trajectory, and joins the `DeltaG` of
+/// changes around a family never visited under pressure control: a change
+/// whose family above is unvisited (`delta_g_carried`) hands its `G(P*-)`
+/// to the next change when that change's lower end lies past its family's
+/// pressure maximum with none found (the same family, folding before its
+/// `B` turns positive). The next change's `delta_g` then spans both; a
+/// chain of such families is joined link by link.
 #[must_use]
 pub fn changes(t: &Trajectory) -> Vec<ClassifiedChange> {
-    t.changes.iter().map(|c| classify(c, &t.header)).collect()
+    let mut out: Vec<ClassifiedChange> = t.changes.iter().map(|c| classify(c, &t.header)).collect();
+    for k in 1..out.len() {
+        let (head, tail) = out.split_at_mut(k);
+        let (prev, next) = (&mut head[k - 1], &mut tail[0]);
+        let unvisited_below = next.lower_past_pressure_max
+            && !next.delta_g_at_pressure_max
+            && t.changes[k].pressure_max_trials > 0;
+        if prev.unvisited_above && unvisited_below {
+            prev.delta_g_carried = true;
+            next.g_before = prev.g_before;
+            next.pressure_before = prev.pressure_before;
+            next.delta_g = next.g_after - next.g_before;
+            next.delta_g_from = prev.delta_g_from;
+        }
+    }
+    out
 }
 
 #[cfg(test)]
@@ -676,6 +764,79 @@ mod tests {
         // No softening towards the lower end, or a missing state: no test.
         assert!(fold_distance(Some(&b), Some(&a)).is_nan());
         assert!(fold_distance(Some(&a), None).is_nan());
+    }
+
+    #[test]
+    fn delta_g_is_taken_where_pressure_control_meets_the_new_family() {
+        let p = 1e-6;
+        let lo = state(1e-6, 1.0, p, 1);
+        // An opening: the same positions, one contact fewer.
+        let mut up = state(1e-6, 1.0, p, 0);
+        up.contact_i.clear();
+        up.contact_j.clear();
+        let g = |g: f64, bulk: f64| msg::Moduli {
+            g,
+            bulk,
+            solver: msg::Solver::SparseCholesky as i32,
+            ..Default::default()
+        };
+        let mut c = change(lo.clone(), up.clone(), (0.2, -7.0));
+        c.removed_i = vec![0];
+        c.removed_j = vec![1];
+        c.added_i.clear();
+        c.added_j.clear();
+        c.change_index = 3;
+        c.lower_moduli = Some(g(0.05, 0.2));
+        c.upper_moduli = Some(g(-16.5, -7.0));
+        // Not looked for (a file written before the landing): the upper end.
+        let old = classify(&c, &newton());
+        assert_eq!(old.kind, ChangeKind::Point);
+        assert!(!old.delta_g_at_landing && !old.unvisited_above);
+        assert!((old.delta_g - (-16.55)).abs() < 1e-12);
+        // The landing state at P* on the rising side: G there.
+        c.landing_trials = 30;
+        c.upper_landing_moduli = Some(g(-0.23, 0.12));
+        let at = classify(&c, &newton());
+        assert!(at.delta_g_at_landing && (at.delta_g - (-0.28)).abs() < 1e-12);
+        assert!((at.delta_g_lower_end - (-16.55)).abs() < 1e-12);
+        // Looked for and not found: the family above is never visited, and
+        // this change alone has no DeltaG.
+        c.upper_landing_moduli = None;
+        let unvisited = classify(&c, &newton());
+        assert!(unvisited.unvisited_above && unvisited.delta_g.is_nan());
+        assert!((unvisited.g_before - 0.05).abs() < 1e-15 && unvisited.g_after.is_nan());
+
+        // With the next change, a fold of that family with no maximum found
+        // (B < 0 all along): one pressure-controlled jump, carried by the
+        // fold, from the opening's G(P*-) to the fold's upper end.
+        let mut fold = change(
+            up.clone(),
+            state(1e-6, 1.0 + 1e-12, 1.1 * p, 2),
+            (-0.7, 0.3),
+        );
+        fold.change_index = 4;
+        fold.lower_moduli = Some(g(-0.26, -0.7));
+        fold.upper_moduli = Some(g(0.04, 0.3));
+        fold.pressure_max_trials = 25;
+        let t = Trajectory {
+            header: newton(),
+            states: Vec::new(),
+            changes: vec![c.clone(), fold.clone()],
+            complete: true,
+        };
+        let joined = changes(&t);
+        assert!(joined[0].delta_g_carried && joined[0].delta_g.is_nan());
+        assert!(!joined[1].delta_g_carried && joined[1].delta_g_from == 3);
+        assert!((joined[1].delta_g - (0.04 - 0.05)).abs() < 1e-12);
+        // Alone, the fold past its maximum with none found has no DeltaG.
+        assert!(classify(&fold, &newton()).delta_g.is_nan());
+        // A family visited after all (the fold's maximum found) joins
+        // nothing: each change keeps its own.
+        let mut visited = t.clone();
+        visited.changes[1].lower_pressure_max_moduli = Some(g(-0.1, 0.0));
+        let own = changes(&visited);
+        assert!(!own[0].delta_g_carried && own[1].delta_g_from == 4);
+        assert!((own[1].delta_g - 0.14).abs() < 1e-12);
     }
 
     #[test]

@@ -67,7 +67,8 @@ pub fn mean_se(v: &[f64]) -> MeanSe {
 
 /// The ensemble at one target pressure.
 /// Serialized flat: `target`, `trajectories` (those with a finite `G`),
-/// `g`, `g_se`, `g_f`, `g_f_se`, `g_r`, `g_r_se`, `excess`, `excess_se`,
+/// `g`, `g_se`, `g_f`, `g_f_se`, `g_r`, `g_r_se`, `g_f_fit`, `g_f_fit_se`,
+/// `g_r_fit`, `g_r_fit_se`, `excess`, `excess_se`,
 /// `frac_negative` (non-finite numbers as null).
 #[derive(Clone, Debug, PartialEq)]
 pub struct GridPoint {
@@ -79,6 +80,10 @@ pub struct GridPoint {
     pub g_f: MeanSe,
     /// `<G_r>`.
     pub g_r: MeanSe,
+    /// `<G_f>` with the fitted `DeltaG` variant.
+    pub g_f_fit: MeanSe,
+    /// `<G_r>` with the fitted `DeltaG` variant.
+    pub g_r_fit: MeanSe,
     /// `<N_c - N_c^0>`.
     pub excess: MeanSe,
     /// Fraction of packings with `G < 0`.
@@ -139,6 +144,8 @@ where
                 g: mean_se(&g),
                 g_f: mean_se(&pick(|d| d.g_f)),
                 g_r: mean_se(&pick(|d| d.g_r)),
+                g_f_fit: mean_se(&pick(|d| d.g_f_fit)),
+                g_r_fit: mean_se(&pick(|d| d.g_r_fit)),
                 excess: mean_se(&pick(|d| f64::from(d.excess_contacts))),
             }
         })
@@ -150,13 +157,15 @@ where
 impl serde::Serialize for GridPoint {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         use serde::ser::SerializeStruct as _;
-        let mut m = s.serialize_struct("GridPoint", 11)?;
+        let mut m = s.serialize_struct("GridPoint", 15)?;
         m.serialize_field("target", &self.target)?;
         m.serialize_field("trajectories", &self.g.n)?;
         for (name, se, v) in [
             ("g", "g_se", &self.g),
             ("g_f", "g_f_se", &self.g_f),
             ("g_r", "g_r_se", &self.g_r),
+            ("g_f_fit", "g_f_fit_se", &self.g_f_fit),
+            ("g_r_fit", "g_r_fit_se", &self.g_r_fit),
             ("excess", "excess_se", &self.excess),
         ] {
             m.serialize_field(name, &v.mean)?;

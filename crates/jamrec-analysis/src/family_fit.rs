@@ -20,7 +20,10 @@
 //! fold; a member past the family's pressure maximum (`B < 0`, between the
 //! maximum and the fold) is not fitted, and the maximum recorded with the
 //! closing change (`lower_pressure_max`, B = 0, finite G) is fitted instead,
-//! in path order. Unjammed ends (`P = 0`) are no
+//! in path order. The mirror: a family opened just above a fold of its own
+//! (`B < 0` at its first member) has its first member kept out, and the
+//! state the opening change records where a pressure-controlled protocol
+//! first meets it (`upper_landing`, at `P*` with `B > 0`) is fitted. Unjammed ends (`P = 0`) are no
 //! members, so never fitted. A member that repeats the one before it (the
 //! same P and phi: a jump that lands in a ladder target's window records its
 //! upper end and the ladder state as one state) is fitted once.
@@ -66,6 +69,22 @@ impl FamilyColumns {
             // The root of B: its recorded B is zero to the root's rounding,
             // of either sign.
             p.bulk = p.bulk.max(0.0);
+            let at = points
+                .iter()
+                .position(|q| q.phi > p.phi)
+                .unwrap_or(points.len());
+            points.insert(at, p);
+        }
+        // A family opened just above a fold of its own (B < 0 at the
+        // opening change's upper end): the first state a pressure-controlled
+        // protocol visits on it, recorded with that change, is its first
+        // point on the B > 0 side.
+        if let Some(first) = f.opened_by.and_then(|k| t.changes.get(k)).and_then(|ch| {
+            ch.upper_landing
+                .as_ref()
+                .zip(ch.upper_landing_moduli.as_ref())
+        }) {
+            let p = crate::trajectory::StatePoint::of(first.0, Some(first.1));
             let at = points
                 .iter()
                 .position(|q| q.phi > p.phi)

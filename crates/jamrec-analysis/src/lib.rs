@@ -28,7 +28,7 @@ pub use changes::{
     POINT_SLOPE_MIN, POSITION_CONTINUITY_MAX, PRESSURE_CONTINUITY_MAX, ProtocolLabel,
     RESOLVED_PHI_WIDTH, VELOCITY_MAX, changes, classify, continuity,
 };
-pub use decompose::{Decomposed, decompose};
+pub use decompose::{Decomposed, decompose, fit_delta_g};
 pub use ensemble::{GridPoint, GroupKey, MeanSe, grid, mean_se, p_minus};
 pub use families::{Family, Member, families, member_point};
 pub use family_fit::{FamilyColumns, FittedFamily, MIN_FIT_STATES, fit_families, onset_family};
@@ -70,7 +70,8 @@ pub fn analyze(messages: &[Message], include_point: bool) -> Result<RunAnalysis,
     let trajectory = Trajectory::from_messages(messages)?;
     let families = families(&trajectory);
     let fits = fit_families(&trajectory, &families);
-    let changes = changes(&trajectory);
+    let mut changes = changes(&trajectory);
+    fit_delta_g(&families, &fits, &mut changes);
     let decomposed = decompose(&trajectory, &changes, include_point);
     let p_minus = p_minus(&trajectory, &families);
     Ok(RunAnalysis {

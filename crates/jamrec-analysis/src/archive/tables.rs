@@ -321,9 +321,27 @@ fn changes_table(members: &[&ArchiveInput<'_>]) -> Table {
         "delta_g_lower_end",
         rows.iter().map(|c| c.delta_g_lower_end).collect(),
     );
+    t.f64("g_before", rows.iter().map(|c| c.g_before).collect());
+    t.f64("g_after", rows.iter().map(|c| c.g_after).collect());
     t.bool(
         "delta_g_at_pressure_max",
         rows.iter().map(|c| c.delta_g_at_pressure_max).collect(),
+    );
+    t.bool(
+        "delta_g_at_landing",
+        rows.iter().map(|c| c.delta_g_at_landing).collect(),
+    );
+    t.bool(
+        "unvisited_above",
+        rows.iter().map(|c| c.unvisited_above).collect(),
+    );
+    t.bool(
+        "delta_g_carried",
+        rows.iter().map(|c| c.delta_g_carried).collect(),
+    );
+    t.u64(
+        "delta_g_from",
+        rows.iter().map(|c| c.delta_g_from).collect(),
     );
     t.bool(
         "lower_past_pressure_max",

@@ -362,7 +362,7 @@ fn build_change<const D: usize>(
     // Past the lower family's pressure maximum (B < 0 at the lower end, on
     // the way to a fold): that family's state at the maximum, where a
     // pressure-controlled protocol leaves it and G is finite.
-    let pmax = if ctx.params.protocol.mode == ProtocolMode::Newton {
+    let (pmax, pmax_trials, pmax_spent) = if ctx.params.protocol.mode == ProtocolMode::Newton {
         let p = &ctx.params;
         super::pressure_max::pressure_maximum(
             &a.state,
@@ -372,27 +372,42 @@ fn build_change<const D: usize>(
             &p.moduli,
         )
     } else {
-        None
+        (None, 0, 0)
     };
-    let (pmax_state, pmax_moduli, pmax_factorizations, pmax_trials) = match pmax {
-        Some(m) => {
-            let moduli = super::encode::moduli(
-                &m.state,
-                &m.moduli,
-                None,
-                la,
-                ctx.params.protocol.numeric_dgamma,
-            );
-            // Its soft spots take one more factorization.
-            let soft = u32::from(!m.state.obs.backbone.is_empty());
-            (
-                Some(ctx.state_message(&m.state, la)),
-                Some(moduli),
-                m.factorizations + soft,
-                m.trials,
-            )
-        }
-        None => (None, None, 0, 0),
+    let (pmax_state, pmax_moduli, pmax_counted, _) = extremum_record(ctx, pmax, la);
+    // A search that found nothing spent its factorizations all the same.
+    let pmax_factorizations = if pmax_state.is_some() {
+        pmax_counted
+    } else {
+        pmax_spent
+    };
+    // The mirror case: an upper end with B < 0 on a stable state sits just
+    // above a fold of the new family; a pressure-controlled protocol meets
+    // that family first at P* on its rising side, past its pressure minimum.
+    // Looked for on every such upper end; the trials are recorded also when
+    // none is found (the family has another event first, so pressure control
+    // never visits it).
+    let (pmin, pmin_trials, pmin_factorizations) = if ctx.params.protocol.mode
+        == ProtocolMode::Newton
+        && upper_moduli.solver == msg::Solver::SparseCholesky as i32
+    {
+        let p = &ctx.params;
+        super::pressure_max::pressure_landing(
+            &b.state,
+            upper_moduli.bulk,
+            a.state.pressure(),
+            &mut ctx.field,
+            &p.newton,
+            &p.moduli,
+        )
+    } else {
+        (None, 0, 0)
+    };
+    let (pmin_state, pmin_moduli, pmin_counted, _) = extremum_record(ctx, pmin, lb);
+    let pmin_factorizations = if pmin_state.is_some() {
+        pmin_counted
+    } else {
+        pmin_factorizations
     };
     msg::ContactChange {
         change_index: index,
@@ -426,9 +441,43 @@ fn build_change<const D: usize>(
         lower_pressure_max_moduli: pmax_moduli,
         pressure_max_factorizations: pmax_factorizations,
         pressure_max_trials: pmax_trials,
+        upper_landing: pmin_state,
+        upper_landing_moduli: pmin_moduli,
+        landing_factorizations: pmin_factorizations,
+        landing_trials: pmin_trials,
         cause: mechanics.cause as i32,
         escaped: mechanics.escaped,
         restarts: mechanics.restarts,
         escape_tries: mechanics.escape_tries,
+    }
+}
+
+/// A located pressure extremum as the change message records it: its state,
+/// its moduli, the factorizations (the search's and the state's soft spots)
+/// and the trials; all `None` / 0 when there is none.
+fn extremum_record<const D: usize>(
+    ctx: &mut Context<'_, D>,
+    found: Option<super::pressure_max::PressureExtremum<D>>,
+    label: StateLabel,
+) -> (Option<msg::PackingState>, Option<msg::Moduli>, u32, u32) {
+    match found {
+        Some(m) => {
+            let moduli = super::encode::moduli(
+                &m.state,
+                &m.moduli,
+                None,
+                label,
+                ctx.params.protocol.numeric_dgamma,
+            );
+            // Its soft spots take one more factorization.
+            let soft = u32::from(!m.state.obs.backbone.is_empty());
+            (
+                Some(ctx.state_message(&m.state, label)),
+                Some(moduli),
+                m.factorizations + soft,
+                m.trials,
+            )
+        }
+        None => (None, None, 0, 0),
     }
 }

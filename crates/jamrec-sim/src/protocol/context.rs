@@ -73,16 +73,18 @@ impl Counters {
             Message::Moduli(m) => self.factorizations += u64::from(m.factorizations),
             Message::Change(c) => {
                 self.factorizations += u64::from(c.pressure_max_factorizations);
+                self.factorizations += u64::from(c.landing_factorizations);
                 self.factorizations += [&c.lower_moduli, &c.upper_moduli]
                     .into_iter()
                     .flatten()
                     .map(|m| u64::from(m.factorizations))
                     .sum::<u64>();
-                self.unconverged_states += [&c.lower, &c.upper, &c.lower_pressure_max]
-                    .into_iter()
-                    .flatten()
-                    .filter(|s| unconverged(s))
-                    .count() as u64;
+                self.unconverged_states +=
+                    [&c.lower, &c.upper, &c.lower_pressure_max, &c.upper_landing]
+                        .into_iter()
+                        .flatten()
+                        .filter(|s| unconverged(s))
+                        .count() as u64;
             }
             _ => {}
         }

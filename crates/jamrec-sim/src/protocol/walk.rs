@@ -292,22 +292,20 @@ pub fn walk_to_target<const D: usize>(
             max_checked = true;
             if let Some(r) = rising.clone() {
                 let prm = &ctx.params;
-                let m = super::pressure_max::pressure_maximum(
+                let (m, _, spent) = super::pressure_max::pressure_maximum(
                     &a.state,
                     bulk,
                     &mut ctx.field,
                     &prm.newton,
                     &prm.moduli,
                 );
-                if let Some(m) = m {
-                    ctx.counters.factorizations += u64::from(m.factorizations);
-                    owed += m.factorizations;
-                    if m.state.pressure() > window {
-                        over = Some((m.state.phi(), m.state.pressure()));
-                        a = r;
-                        next = None;
-                        continue;
-                    }
+                ctx.counters.factorizations += u64::from(spent);
+                owed += spent;
+                if let Some(m) = m.filter(|m| m.state.pressure() > window) {
+                    over = Some((m.state.phi(), m.state.pressure()));
+                    a = r;
+                    next = None;
+                    continue;
                 }
             }
         }
@@ -470,6 +468,7 @@ pub fn walk_to_target<const D: usize>(
                 *change_index -= 1;
                 // Its moduli's factorizations count with the next trial.
                 owed += dropped.pressure_max_factorizations
+                    + dropped.landing_factorizations
                     + [&dropped.lower_moduli, &dropped.upper_moduli]
                         .into_iter()
                         .flatten()

@@ -80,3 +80,88 @@ fn the_pressure_maximum_below_a_fold_is_a_maximum_of_p_with_a_finite_g() {
     assert!(past >= 3, "the test trajectory has folds");
     assert!(found * 10 >= past * 8, "{found} of {past} maxima located");
 }
+
+/// The mirror case, on a real trajectory (2D N = 32, alpha 2, seed 90,
+/// whose change 17 opens a contact onto a network just above its own fold:
+/// B = -7.2 and G = -16.5 at the upper end): every recorded landing is on
+/// the upper end's network, above it in phi, at the change's `P*` on the
+/// rising side (checked by continuation on both sides, a different code
+/// path from the regula falsi that found it), with a finite G; every
+/// family looked for and not found is confirmed by the next change (its
+/// lower end still past its maximum, with none found).
+#[test]
+fn the_landing_above_a_fold_of_the_new_family_is_at_p_star_on_the_rising_side() {
+    let alpha = 2.0;
+    let params = RunParams::new(2, 32, alpha, 90);
+    let mut sink = MemorySink::new();
+    run_trajectory::<2>(&params, &mut sink).expect("trajectory runs");
+    let msgs = sink.into_messages();
+    let changes: Vec<_> = msgs
+        .iter()
+        .filter_map(|m| match m {
+            Message::Change(c) => Some(c),
+            _ => None,
+        })
+        .collect();
+    let (mut landed, mut unvisited) = (0, 0);
+    for (k, c) in changes.iter().enumerate() {
+        let (Some(upper), Some(um)) = (&c.upper, &c.upper_moduli) else {
+            continue;
+        };
+        if um.bulk >= 0.0 || upper.pressure == 0.0 {
+            assert_eq!(c.landing_trials, 0, "change {}", c.change_index);
+            assert!(c.upper_landing.is_none(), "change {}", c.change_index);
+            continue;
+        }
+        assert!(c.landing_trials > 0, "change {}", c.change_index);
+        let (Some(land), Some(lm)) = (&c.upper_landing, &c.upper_landing_moduli) else {
+            // Never visited under pressure control: the family's next
+            // event comes while B < 0, so the next change's lower end is
+            // past a maximum that its own search does not find.
+            unvisited += 1;
+            let next = changes.get(k + 1).expect("a change follows");
+            let nb = next.lower_moduli.as_ref().map_or(f64::NAN, |m| m.bulk);
+            assert!(nb < 0.0, "change {}: B {nb} below the next", c.change_index);
+            assert!(next.pressure_max_trials > 0 && next.lower_pressure_max.is_none());
+            continue;
+        };
+        landed += 1;
+        assert_eq!(
+            (&land.contact_i, &land.contact_j),
+            (&upper.contact_i, &upper.contact_j),
+            "change {}",
+            c.change_index
+        );
+        assert!(land.phi > upper.phi, "change {}", c.change_index);
+        let p_star = c.pressure_star;
+        assert!(
+            (land.pressure / p_star - 1.0).abs() < 1e-9,
+            "change {}: P {} at the landing, P* {p_star}",
+            c.change_index,
+            land.pressure
+        );
+        assert!(lm.bulk > 0.0 && lm.g.is_finite() && lm.g.abs() < um.g.abs());
+        // The rising side: a little below the landing P is under P*, a
+        // little above it over.
+        let p = packing_from_state::<2>(land);
+        let mut field = common::field(&p, alpha);
+        let h = 1e-3 * (land.phi / upper.phi - 1.0);
+        for side in [-1.0, 1.0] {
+            let q = follow_family(
+                &p,
+                &mut field,
+                land.phi * (1.0 + side * h),
+                &NewtonParams::default(),
+            )
+            .expect("the family continues around its landing");
+            let pq = Observables::measure(&q, &mut field).pressure;
+            assert!(
+                side * (pq - p_star) > 0.0,
+                "change {}: P {pq} at {side} x {h:e} from the landing, P* {p_star}",
+                c.change_index
+            );
+        }
+    }
+    eprintln!("{landed} landings, {unvisited} families never visited");
+    assert!(landed >= 1, "the test trajectory has a landing");
+}
