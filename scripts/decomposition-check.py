@@ -22,7 +22,10 @@ the recordings only):
   fit at the same P, `g_r_fit`), and the difference of the two <G_r> in
   units of their combined SE at P = 1e-4 and at the top target;
 - the changes that carry the largest |DeltaG|, with their cause, so that a
-  heavy tail can be traced to its states.
+  heavy tail can be traced to its states, and the means at the top target
+  without the trajectories that hold a |DeltaG| above LARGE (a sensitivity
+  check, not a statistic: those changes are physics, near-singular states
+  where G ~ -1/lambda_min).
 """
 
 import json
@@ -31,6 +34,9 @@ import os
 import re
 import subprocess
 import sys
+
+
+LARGE = 1.0  # |DeltaG| counted as a heavy tail (a trajectory's |G| is a few 1e-2)
 
 
 def run(binary, args):
@@ -129,6 +135,21 @@ def main(argv):
         for _, path, k, kind, cause, dg, dgf in big:
             fit = f"{dgf:.3g}" if dgf is not None else "nan"
             print(f"  large: {path} change {k} {kind} ({cause}): DeltaG {dg:.3g}, fitted {fit}")
+        # Sensitivity: the same means without the trajectories that hold a
+        # change with |DeltaG| above LARGE (40 times a typical |<G>|).
+        heavy = {
+            os.path.basename(t["path"])
+            for t in changes
+            for c in t.get("changes", [])
+            if c.get("delta_g") is not None and math.isfinite(c["delta_g"]) and abs(c["delta_g"]) > LARGE
+        }
+        kept = [f for f in files if os.path.basename(f) not in heavy]
+        if heavy and kept:
+            q = grid(binary, kept)[-1]
+            print(
+                f"  without the {len(heavy)} trajectories holding a |DeltaG| > {LARGE:g}: <G> {q['g']:.4e} +- {q['g_se']:.1e}, "
+                f"<G_f> {q['g_f']:.4e} +- {q['g_f_se']:.1e}, <G_r> {q['g_r']:.4e} +- {q['g_r_se']:.1e}"
+            )
     return 0
 
 
