@@ -203,6 +203,15 @@ pub fn pressure_landing<const D: usize>(
             (&mut trials, &mut factorizations),
         )
     });
+    found_with_counts(found, trials, factorizations)
+}
+
+/// A search's result with the trials and factorizations it spent.
+fn found_with_counts<const D: usize>(
+    found: Option<(RelaxedState<D>, ModuliResult)>,
+    trials: u32,
+    factorizations: u32,
+) -> (Option<PressureExtremum<D>>, u32, u32) {
     (
         found.map(|(state, moduli)| PressureExtremum {
             state,
@@ -235,16 +244,7 @@ fn extremum<const D: usize>(
         params,
         (&mut trials, &mut factorizations),
     );
-    (
-        found.map(|(state, moduli)| PressureExtremum {
-            state,
-            moduli,
-            trials,
-            factorizations,
-        }),
-        trials,
-        factorizations,
-    )
+    found_with_counts(found, trials, factorizations)
 }
 
 /// The root of `objective` on the family of `end`, where it is `value < 0`,
