@@ -294,3 +294,42 @@ fn backbone_force_ratio(s: &msg::PackingState, alpha: f64) -> f64 {
         .fold(0.0, f64::max)
         / s.mean_contact_force
 }
+
+/// The golden parameters on the default ladder (`jamrec run --n 16 --seed
+/// 3`): the run end's factorizations are the sum of those its messages
+/// carry (ladder and refinement steps, moduli and soft spots, the change
+/// ends' moduli and the pressure searches), counted here, and fewer than
+/// the 250 of issue 18's target (333 before chord Newton, 773 before the
+/// events issue).
+#[test]
+fn the_golden_run_counts_every_factorization_and_takes_fewer_than_250() {
+    let p = RunParams::new(2, 16, 2.0, 3);
+    let mut memory = jamrec::record::MemorySink::new();
+    jamrec::protocol::run_trajectory::<2>(&p, &mut memory).expect("run");
+    let mut counted = 0u64;
+    let mut end = None;
+    for m in memory.messages() {
+        match m {
+            Message::Step(s) => counted += u64::from(s.factorizations),
+            Message::Moduli(md) => counted += u64::from(md.factorizations),
+            Message::Change(c) => {
+                counted += u64::from(c.pressure_max_factorizations)
+                    + u64::from(c.landing_factorizations)
+                    + [&c.lower_moduli, &c.upper_moduli]
+                        .into_iter()
+                        .flatten()
+                        .map(|m| u64::from(m.factorizations))
+                        .sum::<u64>();
+            }
+            Message::End(e) => end = Some(e.clone()),
+            _ => {}
+        }
+    }
+    let end = end.expect("run end");
+    assert_eq!(end.factorizations, counted);
+    assert!(
+        end.factorizations < 250,
+        "{} factorizations",
+        end.factorizations
+    );
+}

@@ -15,7 +15,9 @@ pub struct Factored<const D: usize> {
     pub bb: Backbone<D>,
     /// Its pinned Hessian's factorization: `Err(NoBackbone)` when there is
     /// nothing to factor, another error when it is not positive definite.
-    pub factor: Result<PinnedFactor<D>, HessianError>,
+    /// Shared, so that the next event predicted from it can carry it to the
+    /// continuation's trials (their chord Newton, [`super::newton_fixed`]).
+    pub factor: Result<std::sync::Arc<PinnedFactor<D>>, HessianError>,
 }
 
 impl<const D: usize> Factored<D> {
@@ -23,7 +25,7 @@ impl<const D: usize> Factored<D> {
     #[must_use]
     pub fn new(obs: &Observables<D>, volume: f64) -> Self {
         let bb = Backbone::new(obs, volume);
-        let factor = PinnedFactor::new(&bb);
+        let factor = PinnedFactor::new(&bb).map(std::sync::Arc::new);
         Self { bb, factor }
     }
 

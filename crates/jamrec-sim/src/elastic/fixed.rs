@@ -15,6 +15,11 @@
 //! of the family (Newton meets a Hessian that is not positive definite, or
 //! stalls), which confirms the branch has ended but does not locate it.
 //!
+//! Steps reuse the last factor while it contracts well ([`CHORD_CONTRACTION`]):
+//! chord Newton, whose fixed point is the same balanced state (the step is
+//! `H_k^{-1} F(x)` and stops only where `F(x)` is at the floor). A fresh
+//! factorization at the current iterate decides positive definiteness.
+//!
 //! Rattlers (the `rattler` mask, kept fixed) are not in the network; at the
 //! end each is placed at the centre of its cage with the backbone frozen
 //! ([`crate::minimize::place_rattlers`]), so that the cage functions can be
@@ -28,6 +33,17 @@ use super::newton::{NewtonParams, NewtonReport, NewtonStatus, merit};
 use crate::energy::{ForceField, network_contacts, network_forces};
 use crate::space::{Packing, Vector};
 
+/// A factor is reused for the next step (a chord step: the Hessian of an
+/// earlier iterate) while the step it made cut the merit `sum |F|^2` by at
+/// least this factor (the force by 10). Near a converged state of a smooth
+/// family the Hessian hardly moves within one Newton solve, and a chord
+/// step costs a solve and a force evaluation where a Newton step costs a
+/// factorization.
+pub const CHORD_CONTRACTION: f64 = 1e-2;
+
+/// Most steps per factorization allowed (with `max_steps`, the step cap).
+pub const CHORD_STEPS_PER_FACTOR: u32 = 4;
+
 /// Runs Newton's method on `packing` in place, on `network` (sorted pairs
 /// of non-rattlers) with the continued energy; `rattler` is the mask of
 /// particles outside it (see the module docs).
@@ -37,6 +53,22 @@ pub fn newton_fixed<const D: usize>(
     network: &[(u32, u32)],
     rattler: &[bool],
     params: &NewtonParams,
+) -> NewtonReport {
+    newton_fixed_from(packing, field, network, rattler, params, None)
+}
+
+/// [`newton_fixed`] whose first steps are chord steps with `chord`, the
+/// factor of a state of the same family (the same network, rattler set and
+/// pin: the start of a continuation step). It is not counted here (it was
+/// counted where it was made); the iterate is factored afresh as soon as
+/// it contracts poorly, and a fresh factor decides positive definiteness.
+pub fn newton_fixed_from<const D: usize>(
+    packing: &mut Packing<D>,
+    field: &mut ForceField<D>,
+    network: &[(u32, u32)],
+    rattler: &[bool],
+    params: &NewtonParams,
+    chord: Option<&PinnedFactor<D>>,
 ) -> NewtonReport {
     let n = packing.len();
     let box_len = packing.sim_box.box_len;
@@ -56,21 +88,37 @@ pub fn newton_fixed<const D: usize>(
         return report;
     }
     let mut trial_forces = vec![Vector::<D>::zeros(); n];
+    // The factor in use, and whether it is the current iterate's own. A
+    // factor is kept for the next step (a chord step) while its last step
+    // cut the merit by at least CHORD_CONTRACTION; otherwise, or when a
+    // chord step finds no descent, the current iterate is factored afresh.
+    let mut held: Option<PinnedFactor<D>> = None;
+    // Only a factor numbered for this rattler set (the same pin and blocks).
+    let mut seed = chord.filter(|f| {
+        super::hessian::PinnedIndex::new(rattler).is_some_and(|i| i.index == f.index.index)
+    });
+    let mut fresh = false;
     report.status = loop {
         let bal = report.balance;
         if bal.max_force_ratio <= params.converged_floor_units * bal.floor_ratio {
             break NewtonStatus::Converged;
         }
-        if report.factorizations >= params.max_steps {
+        if report.factorizations >= params.max_steps
+            || report.steps >= CHORD_STEPS_PER_FACTOR * params.max_steps
+        {
             break NewtonStatus::StepCap;
         }
-        let bb = Backbone::from_contacts(contacts.clone(), rattler.to_vec(), volume);
-        let factor = match PinnedFactor::new(&bb) {
-            Ok(f) => f,
-            Err(HessianError::NoBackbone) => break NewtonStatus::NoBackbone,
-            Err(_) => break NewtonStatus::NotPositiveDefinite,
-        };
-        report.factorizations += 1;
+        if held.is_none() && seed.is_none() {
+            let bb = Backbone::from_contacts(contacts.clone(), rattler.to_vec(), volume);
+            match PinnedFactor::new(&bb) {
+                Ok(f) => held = Some(f),
+                Err(HessianError::NoBackbone) => break NewtonStatus::NoBackbone,
+                Err(_) => break NewtonStatus::NotPositiveDefinite,
+            }
+            report.factorizations += 1;
+            fresh = true;
+        }
+        let factor = held.as_ref().or(seed).expect("a factor was just made");
         let dx = factor.solve(&forces);
         let m0 = merit(&forces, rattler);
         let mut t = 1.0;
@@ -90,6 +138,12 @@ pub fn newton_fixed<const D: usize>(
             t *= 0.5;
         }
         let Some((trial, trial_contacts)) = accepted else {
+            if !fresh {
+                // A stale factor: factor the current iterate and retry.
+                held = None;
+                seed = None;
+                continue;
+            }
             break if bal.in_floor_units() <= params.accept_floor_units {
                 NewtonStatus::Converged
             } else {
@@ -101,6 +155,11 @@ pub fn newton_fixed<const D: usize>(
         std::mem::swap(&mut forces, &mut trial_forces);
         report.steps += 1;
         report.balance = contact_balance(contacts.iter(), rattler, box_len);
+        if merit(&forces, rattler) > CHORD_CONTRACTION * m0 {
+            held = None;
+            seed = None;
+        }
+        fresh = false;
     };
     crate::minimize::place_rattlers(packing, rattler);
     report

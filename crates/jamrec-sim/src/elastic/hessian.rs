@@ -122,6 +122,14 @@ pub struct PinnedFactor<const D: usize> {
     llt: Llt<usize, f64>,
 }
 
+impl<const D: usize> std::fmt::Debug for PinnedFactor<D> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PinnedFactor")
+            .field("dim", &self.dim())
+            .finish_non_exhaustive()
+    }
+}
+
 impl<const D: usize> PinnedFactor<D> {
     /// Assembles and factors the pinned Hessian of `bb`.
     pub fn new(bb: &Backbone<D>) -> Result<Self, HessianError> {

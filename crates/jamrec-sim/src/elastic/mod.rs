@@ -26,7 +26,7 @@ pub use backbone::{Backbone, pair_stiffness};
 pub use balance::{ForceBalance, contact_balance, force_balance};
 pub use continuation::{follow_family, predictor, residual_displacement};
 pub use factored::Factored;
-pub use fixed::newton_fixed;
+pub use fixed::{newton_fixed, newton_fixed_from};
 pub use hessian::{HessianError, PinnedFactor, PinnedIndex, PinnedLu, project_out_translations};
 pub use newton::{NewtonParams, NewtonReport, NewtonStatus, newton_polish};
 pub use numeric::{numeric_bulk_modulus, numeric_shear_modulus};

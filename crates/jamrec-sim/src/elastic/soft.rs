@@ -118,6 +118,10 @@ pub struct NextEvent<const D: usize> {
     /// The non-affine response `u` per unit isotropic strain (zero on
     /// rattlers): along the family `dx/d ln phi = -(x + u) / d`.
     pub nonaffine: Vec<crate::space::Vector<D>>,
+    /// The factor of the state it was predicted from: the first factor of
+    /// the chord Newton that finishes a continuation step from that state
+    /// (a function of the state alone, so a resumed run uses the same).
+    pub factor: Option<std::sync::Arc<super::hessian::PinnedFactor<D>>>,
 }
 
 /// [`SoftSpots::next_event`] and the tangent it was predicted along: `None`
@@ -151,6 +155,7 @@ pub fn next_event_factored<const D: usize>(
         event,
         bulk,
         nonaffine: tangent.nonaffine,
+        factor: Some(std::sync::Arc::clone(f)),
     })
 }
 

@@ -142,13 +142,15 @@ impl<'a, const D: usize> Context<'a, D> {
         packing: &mut Packing<D>,
         network: &[(u32, u32)],
         rattler: &[bool],
+        chord: Option<&crate::elastic::PinnedFactor<D>>,
     ) -> NewtonReport {
-        let r = crate::elastic::newton_fixed(
+        let r = crate::elastic::newton_fixed_from(
             packing,
             &mut self.field,
             network,
             rattler,
             &self.params.newton,
+            chord,
         );
         self.counters.newton_steps += u64::from(r.steps);
         self.counters.factorizations += u64::from(r.factorizations);

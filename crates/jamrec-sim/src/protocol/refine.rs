@@ -451,7 +451,9 @@ fn fixed_newton_trial<const D: usize>(
         }
     };
     ctx.counters.minimizations += 1;
-    let r = ctx.newton_fixed(&mut q, &net_a, &a.obs.rattler);
+    // Chord steps with the factor of `a` the tangent came from.
+    let chord = next.and_then(|e| e.factor.as_deref());
+    let r = ctx.newton_fixed(&mut q, &net_a, &a.obs.rattler, chord);
     crate::energy::settle_band_pairs(&mut q, &net_a, band);
     let mut trial = RelaxedState::measure(q, newton_report(r.status), &mut ctx.field);
     trial.newton_steps = r.steps;
@@ -1064,7 +1066,7 @@ fn successor<const D: usize>(
     } else {
         let mut q = past.packing.clone();
         ctx.counters.minimizations += 1;
-        let r = ctx.newton_fixed(&mut q, &net_past, &past.obs.rattler);
+        let r = ctx.newton_fixed(&mut q, &net_past, &past.obs.rattler, None);
         let mut t = RelaxedState::measure(q, newton_report(r.status), &mut ctx.field);
         t.newton_steps = r.steps;
         t.factorizations = r.factorizations;
