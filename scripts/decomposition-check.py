@@ -118,6 +118,9 @@ def main(argv):
                 f"  top target, DeltaG from {tag}: <G> {g:.4e} +- {r['g_se']:.1e}, <G_f> {gf:.4e} +- {r[kf + '_se']:.1e}, "
                 f"<G_r> {gr:.4e} +- {r[kr + '_se']:.1e}; <G_r>/<G> {gr / g:.2f}, |<G_f>|/<G> {abs(gf) / g:.2f}"
             )
+        print(
+            f"  top target, medians over trajectories: G {r['g_median']:.4e}, G_f {r['g_f_median']:.4e}, G_r {r['g_r_median']:.4e}"
+        )
         for target in (1e-4, top):
             q = at(rows, target)
             se = math.hypot(q["g_r_se"], q["g_r_fit_se"])

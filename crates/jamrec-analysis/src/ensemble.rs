@@ -45,6 +45,19 @@ pub struct MeanSe {
     pub n: usize,
 }
 
+/// The median of the values (the mean of the middle two for an even
+/// count; NaN for none).
+#[must_use]
+pub fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    match s.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => s[n / 2],
+        n => 0.5 * (s[n / 2 - 1] + s[n / 2]),
+    }
+}
+
 /// Mean and standard error.
 #[must_use]
 pub fn mean_se(v: &[f64]) -> MeanSe {
@@ -68,7 +81,8 @@ pub fn mean_se(v: &[f64]) -> MeanSe {
 /// The ensemble at one target pressure.
 /// Serialized flat: `target`, `trajectories` (those with a finite `G`),
 /// `g`, `g_se`, `g_f`, `g_f_se`, `g_r`, `g_r_se`, `g_f_fit`, `g_f_fit_se`,
-/// `g_r_fit`, `g_r_fit_se`, `excess`, `excess_se`,
+/// `g_r_fit`, `g_r_fit_se`, `excess`, `excess_se`, `g_median`,
+/// `g_f_median`, `g_r_median`,
 /// `frac_negative` (non-finite numbers as null).
 #[derive(Clone, Debug, PartialEq)]
 pub struct GridPoint {
@@ -84,6 +98,10 @@ pub struct GridPoint {
     pub g_f_fit: MeanSe,
     /// `<G_r>` with the fitted `DeltaG` variant.
     pub g_r_fit: MeanSe,
+    /// Medians of `G`, `G_f` and `G_r` over the trajectories: a companion to
+    /// the means that a few near-singular states (`G ~ -1/lambda_min` at
+    /// a family's end) do not carry (README, the decomposition).
+    pub medians: [f64; 3],
     /// `<N_c - N_c^0>`.
     pub excess: MeanSe,
     /// Fraction of packings with `G < 0`.
@@ -146,6 +164,11 @@ where
                 g_r: mean_se(&pick(|d| d.g_r)),
                 g_f_fit: mean_se(&pick(|d| d.g_f_fit)),
                 g_r_fit: mean_se(&pick(|d| d.g_r_fit)),
+                medians: [
+                    median(&g),
+                    median(&pick(|d| d.g_f)),
+                    median(&pick(|d| d.g_r)),
+                ],
                 excess: mean_se(&pick(|d| f64::from(d.excess_contacts))),
             }
         })
@@ -157,7 +180,7 @@ where
 impl serde::Serialize for GridPoint {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         use serde::ser::SerializeStruct as _;
-        let mut m = s.serialize_struct("GridPoint", 15)?;
+        let mut m = s.serialize_struct("GridPoint", 18)?;
         m.serialize_field("target", &self.target)?;
         m.serialize_field("trajectories", &self.g.n)?;
         for (name, se, v) in [
@@ -171,7 +194,24 @@ impl serde::Serialize for GridPoint {
             m.serialize_field(name, &v.mean)?;
             m.serialize_field(se, &v.se)?;
         }
+        m.serialize_field("g_median", &self.medians[0])?;
+        m.serialize_field("g_f_median", &self.medians[1])?;
+        m.serialize_field("g_r_median", &self.medians[2])?;
         m.serialize_field("frac_negative", &self.frac_negative)?;
         m.end()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::median;
+
+    #[test]
+    fn the_median_is_the_middle_value_whatever_the_tail() {
+        assert_eq!(median(&[3.0, -1.0, 2.0]), 2.0);
+        assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), 2.5);
+        assert!(median(&[]).is_nan());
+        // One value at the fold's divergence moves the mean, not the median.
+        assert_eq!(median(&[0.03, 0.02, -289.0, 0.04, 0.01]), 0.02);
     }
 }

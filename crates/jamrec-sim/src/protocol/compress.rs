@@ -16,6 +16,13 @@ use super::encode::{StepLabel, step_message};
 use super::{ProtocolError, ProtocolMode, RelaxedState};
 use crate::msg;
 
+/// Steps in a row kept below the target with no overshoot above them, once
+/// the search has overshot, after which an unjammed step grows again
+/// (doubling, up to `dphi_initial`). On 100 default runs each at 2D N = 32,
+/// 64 and 128 (alpha 2) the most unjammed steps past an overshoot, in all,
+/// of one run are 7, 10 and 55, so no onset packing there changes; 2D N = 128 seed 30 crept 2.4e-11 a step
+/// into the 20,000-step cap before (and N = 512 seed 3 by 3 ulps a step).
+pub const CREEP_STEPS: u32 = 128;
 /// One search for a target pressure, as [`reach_target`] runs it: the
 /// target, the first compression step, and the labels of the steps it emits.
 #[derive(Clone, Copy, Debug)]
@@ -92,6 +99,10 @@ pub fn reach_target<const D: usize>(
     // reference does, so that FIRE reaches the same onset packing.
     let secant = ctx.params.protocol.secant_steps;
     let mut expanding = false;
+    // Steps in a row kept below the target with no overshoot above them,
+    // after one overshot in this search (see CREEP_STEPS).
+    let mut unbracketed = 0u32;
+    let mut overshot = false;
     for _ in 0..ctx.params.protocol.max_steps_per_target {
         let phi0 = below.phi();
         let phi = phi0 + dphi;
@@ -155,6 +166,13 @@ pub fn reach_target<const D: usize>(
             }
             msg::StepOutcome::Below if newton && trial.pressure() > 0.0 => {
                 below = trial;
+                unbracketed = if !overshot
+                    || last_overshoot.is_some_and(|o: Overshoot| o.phi > below.phi())
+                {
+                    0
+                } else {
+                    unbracketed + 1
+                };
                 // Continuation along the family: dP/d ln phi = B, so the
                 // window's middle is d ln phi = (P_aim - P) / B away; inside a
                 // bracket the step stays in its 5 % .. 95 %.
@@ -186,6 +204,20 @@ pub fn reach_target<const D: usize>(
             }
             msg::StepOutcome::Below => {
                 below = trial;
+                unbracketed = if !overshot
+                    || last_overshoot.is_some_and(|o: Overshoot| o.phi > below.phi())
+                {
+                    0
+                } else {
+                    unbracketed + 1
+                };
+                // Compressed unjammed past every overshoot for CREEP_STEPS
+                // steps in a row: the basin that overshot is gone (FIRE's
+                // path dependence near onset), and a step halved towards it
+                // would creep on by ulps. Grow it again, as from the start.
+                if !secant && unbracketed >= CREEP_STEPS {
+                    dphi = (2.0 * dphi).min(ctx.params.protocol.dphi_initial);
+                }
                 if secant {
                     match last_overshoot {
                         // The bracket still holds: interpolate inside it.
@@ -212,6 +244,8 @@ pub fn reach_target<const D: usize>(
                 });
             }
             _ => {
+                unbracketed = 0;
+                overshot = true;
                 let same_network = !newton || trial.network() == below.network();
                 last_overshoot = Some(Overshoot {
                     phi: trial.phi(),
