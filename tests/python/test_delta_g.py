@@ -16,7 +16,9 @@ The rule, written here independently of crates/jamrec-analysis/src/changes.rs:
   --json`: `A P^e - B P`) at the pressure of G(P*-), or the state where the
   family has no fit.
 
-Moduli count only from a sparse Cholesky (the replay's `usable_moduli`).
+Moduli from sparse LU or the dense pseudo-inverse (a saddle or a marginal
+state) are not used; an unjammed end (solver NONE) has G = 0 (the replay's
+`usable_moduli`).
 
 The runs: 2D N = 32 alpha 2 seeds 17 and 90 (about 1 s each): seed 90 has a
 landing (change 17, an opening onto a network just above its fold, G = -16.5
@@ -43,11 +45,11 @@ JAMREC = (
     or str(Path(os.environ.get("CARGO_TARGET_DIR", Path.home() / ".cache/jamrec-target")) / "release/jamrec")
 )
 JAMREPLAY = str(Path(JAMREC).with_name("jamreplay"))
-SPARSE_CHOLESKY = 1
+SPARSE_LU, DENSE_EIGEN = 2, 3
 
 
 def usable(m) -> bool:
-    return m is not None and m.ByteSize() > 0 and m.solver == SPARSE_CHOLESKY and math.isfinite(m.g)
+    return m is not None and m.ByteSize() > 0 and m.solver not in (SPARSE_LU, DENSE_EIGEN)
 
 
 def g_of(m) -> float:

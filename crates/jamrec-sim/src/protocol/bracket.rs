@@ -362,7 +362,7 @@ fn build_change<const D: usize>(
     // Past the lower family's pressure maximum (B < 0 at the lower end, on
     // the way to a fold): that family's state at the maximum, where a
     // pressure-controlled protocol leaves it and G is finite.
-    let (pmax, pmax_trials, pmax_spent) = if ctx.params.protocol.mode == ProtocolMode::Newton {
+    let pmax = if ctx.params.protocol.mode == ProtocolMode::Newton {
         let p = &ctx.params;
         super::pressure_max::pressure_maximum(
             &a.state,
@@ -374,21 +374,15 @@ fn build_change<const D: usize>(
     } else {
         (None, 0, 0)
     };
-    let (pmax_state, pmax_moduli, pmax_counted, _) = extremum_record(ctx, pmax, la);
-    // A search that found nothing spent its factorizations all the same.
-    let pmax_factorizations = if pmax_state.is_some() {
-        pmax_counted
-    } else {
-        pmax_spent
-    };
+    let (pmax_state, pmax_moduli, pmax_factorizations, pmax_trials) =
+        extremum_record(ctx, pmax, la);
     // The mirror case: an upper end with B < 0 on a stable state sits just
     // above a fold of the new family; a pressure-controlled protocol meets
     // that family first at P* on its rising side, past its pressure minimum.
     // Looked for on every such upper end; the trials are recorded also when
     // none is found (the family has another event first, so pressure control
     // never visits it).
-    let (pmin, pmin_trials, pmin_factorizations) = if ctx.params.protocol.mode
-        == ProtocolMode::Newton
+    let pmin = if ctx.params.protocol.mode == ProtocolMode::Newton
         && upper_moduli.solver == msg::Solver::SparseCholesky as i32
     {
         let p = &ctx.params;
@@ -403,12 +397,8 @@ fn build_change<const D: usize>(
     } else {
         (None, 0, 0)
     };
-    let (pmin_state, pmin_moduli, pmin_counted, _) = extremum_record(ctx, pmin, lb);
-    let pmin_factorizations = if pmin_state.is_some() {
-        pmin_counted
-    } else {
-        pmin_factorizations
-    };
+    let (pmin_state, pmin_moduli, pmin_factorizations, pmin_trials) =
+        extremum_record(ctx, pmin, lb);
     msg::ContactChange {
         change_index: index,
         from_state_index: from,
@@ -452,12 +442,13 @@ fn build_change<const D: usize>(
     }
 }
 
-/// A located pressure extremum as the change message records it: its state,
-/// its moduli, the factorizations (the search's and the state's soft spots)
-/// and the trials; all `None` / 0 when there is none.
+/// A pressure search's outcome (`found`, trials, factorizations spent) as
+/// the change message records it: the state, its moduli, the
+/// factorizations (the search's, also when it found nothing, plus the found
+/// state's soft spots) and the trials.
 fn extremum_record<const D: usize>(
     ctx: &mut Context<'_, D>,
-    found: Option<super::pressure_max::PressureExtremum<D>>,
+    (found, trials, spent): (Option<super::pressure_max::PressureExtremum<D>>, u32, u32),
     label: StateLabel,
 ) -> (Option<msg::PackingState>, Option<msg::Moduli>, u32, u32) {
     match found {
@@ -474,10 +465,10 @@ fn extremum_record<const D: usize>(
             (
                 Some(ctx.state_message(&m.state, label)),
                 Some(moduli),
-                m.factorizations + soft,
-                m.trials,
+                spent + soft,
+                trials,
             )
         }
-        None => (None, None, 0, 0),
+        None => (None, None, spent, trials),
     }
 }

@@ -156,6 +156,15 @@ pub fn reach_target<const D: usize>(
                 outcome,
             },
         ))?;
+        // Steps kept below with no overshoot above them, once one overshot.
+        if outcome == msg::StepOutcome::Below {
+            unbracketed =
+                if !overshot || last_overshoot.is_some_and(|o: Overshoot| o.phi > trial.phi()) {
+                    0
+                } else {
+                    unbracketed + 1
+                };
+        }
         match outcome {
             msg::StepOutcome::Accepted => {
                 return Ok(SearchOutcome::Accepted(Acceptance {
@@ -166,13 +175,6 @@ pub fn reach_target<const D: usize>(
             }
             msg::StepOutcome::Below if newton && trial.pressure() > 0.0 => {
                 below = trial;
-                unbracketed = if !overshot
-                    || last_overshoot.is_some_and(|o: Overshoot| o.phi > below.phi())
-                {
-                    0
-                } else {
-                    unbracketed + 1
-                };
                 // Continuation along the family: dP/d ln phi = B, so the
                 // window's middle is d ln phi = (P_aim - P) / B away; inside a
                 // bracket the step stays in its 5 % .. 95 %.
@@ -204,13 +206,6 @@ pub fn reach_target<const D: usize>(
             }
             msg::StepOutcome::Below => {
                 below = trial;
-                unbracketed = if !overshot
-                    || last_overshoot.is_some_and(|o: Overshoot| o.phi > below.phi())
-                {
-                    0
-                } else {
-                    unbracketed + 1
-                };
                 // Compressed unjammed past every overshoot for CREEP_STEPS
                 // steps in a row: the basin that overshot is gone (FIRE's
                 // path dependence near onset), and a step halved towards it

@@ -73,10 +73,6 @@ pub struct PressureExtremum<const D: usize> {
     pub state: RelaxedState<D>,
     /// Its analytic moduli (`bulk` within the tolerance of 0).
     pub moduli: ModuliResult,
-    /// Trials run (continuation steps, each with its moduli).
-    pub trials: u32,
-    /// Hessian factorizations of all trials (tangent, Newton, moduli).
-    pub factorizations: u32,
 }
 
 /// The non-affine tangent of a start state, kept with the phi it belongs to:
@@ -206,19 +202,15 @@ pub fn pressure_landing<const D: usize>(
     found_with_counts(found, trials, factorizations)
 }
 
-/// A search's result with the trials and factorizations it spent.
+/// A search's result with the trials and the Hessian factorizations
+/// (tangent, Newton, moduli) it spent, also when it found nothing.
 fn found_with_counts<const D: usize>(
     found: Option<(RelaxedState<D>, ModuliResult)>,
     trials: u32,
     factorizations: u32,
 ) -> (Option<PressureExtremum<D>>, u32, u32) {
     (
-        found.map(|(state, moduli)| PressureExtremum {
-            state,
-            moduli,
-            trials,
-            factorizations,
-        }),
+        found.map(|(state, moduli)| PressureExtremum { state, moduli }),
         trials,
         factorizations,
     )
