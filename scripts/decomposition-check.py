@@ -25,7 +25,12 @@ the recordings only):
   heavy tail can be traced to its states, and the means at the top target
   without the trajectories that hold a |DeltaG| above LARGE (a sensitivity
   check, not a statistic: those changes are physics, near-singular states
-  where G ~ -1/lambda_min).
+  where G ~ -1/lambda_min);
+- the tail of |DeltaG| over the ensemble's jumps: the Hill estimate of the
+  index mu of P(|DeltaG| > x) ~ x^(-mu) from the k largest, for several k.
+  mu <= 2 means no finite variance (the SE of <G_r> cannot fall like
+  n^(-1/2)), mu <= 1 no finite mean (a ratio of two roughly Gaussian
+  couplings of the soft mode, to shear and to compression, gives mu = 1).
 """
 
 import json
@@ -52,6 +57,14 @@ def seed_of(path):
 def grid(binary, files):
     data = run(binary, ["ensemble", "--json", *files])
     return data["groups"][0]["grid"]
+
+
+def hill(values, k):
+    """Hill's estimate of the tail index from the k largest of `values`."""
+    x = sorted(values, reverse=True)
+    if len(x) <= k or x[k] <= 0:
+        return float("nan")
+    return k / sum(math.log(x[i] / x[k]) for i in range(k))
 
 
 def at(rows, target):
@@ -138,6 +151,18 @@ def main(argv):
         for _, path, k, kind, cause, dg, dgf in big:
             fit = f"{dgf:.3g}" if dgf is not None else "nan"
             print(f"  large: {path} change {k} {kind} ({cause}): DeltaG {dg:.3g}, fitted {fit}")
+        jumps = [
+            abs(c["delta_g"])
+            for t in changes
+            for c in t.get("changes", [])
+            if c.get("delta_g") is not None and math.isfinite(c["delta_g"]) and c["kind"] != "point"
+        ]
+        ks = [k for k in (20, 40, 80, 160) if 2 * k < len(jumps)]
+        if ks:
+            print(
+                f"  tail of |DeltaG| over {len(jumps)} jumps: Hill index mu at k = "
+                + ", ".join(f"{k}: {hill(jumps, k):.2f}" for k in ks)
+            )
         # Sensitivity: the same means without the trajectories that hold a
         # change with |DeltaG| above LARGE (40 times a typical |<G>|).
         heavy = {

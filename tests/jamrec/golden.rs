@@ -299,8 +299,9 @@ fn backbone_force_ratio(s: &msg::PackingState, alpha: f64) -> f64 {
 /// 3`): the run end's factorizations are the sum of those its messages
 /// carry (ladder and refinement steps, moduli and soft spots, the change
 /// ends' moduli and the pressure searches), counted here, and fewer than
-/// the 250 of issue 18's target (166 here; 333 before chord Newton, 773 before the
-/// events issue).
+/// the 250 of issue 18's target (128 here with the reference's onset
+/// search, 166 before it, 333 before chord Newton, 773 before the events
+/// issue).
 #[test]
 fn the_golden_run_counts_every_factorization_and_takes_fewer_than_250() {
     let p = RunParams::new(2, 16, 2.0, 3);

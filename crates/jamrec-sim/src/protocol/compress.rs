@@ -94,7 +94,18 @@ pub fn reach_target<const D: usize>(
     let mut below = from.clone();
     let mut dphi = search.dphi;
     let mut last_overshoot = None;
-    let newton = ctx.params.protocol.mode == ProtocolMode::Newton;
+    // The search for the onset (the first target, from an unjammed state)
+    // is the reference's in both protocols: FIRE to its floor at every
+    // trial, and the reference's steps, so that both reach the same onset
+    // packing; the Newton protocol then finishes the state it accepts by
+    // Newton. Its own relaxation (FIRE to a hand-off, then Newton) ended
+    // elsewhere on near-unjammed trials: at 2D N = 512 seeds 2 and 6 the
+    // two protocols' onset packings differed (seed 6: a trial at
+    // P = 1.1e-12 for the reference's FIRE came out unjammed).
+    let onset = ctx.params.protocol.mode == ProtocolMode::Newton
+        && from.pressure() == 0.0
+        && search.target_index == 0;
+    let newton = ctx.params.protocol.mode == ProtocolMode::Newton && !onset;
     // Below jamming (P = 0) the Newton protocol steps exactly as the
     // reference does, so that FIRE reaches the same onset packing.
     let secant = ctx.params.protocol.secant_steps;
@@ -116,7 +127,16 @@ pub fn reach_target<const D: usize>(
         let inside_steps = secant || (newton && below.pressure() > 0.0);
         let mut packing = below.packing.clone();
         packing.scale_to_phi(phi);
-        let mut trial = ctx.relax(packing, true)?;
+        let mut trial = if onset {
+            ctx.relax_fire(packing)?
+        } else {
+            ctx.relax(packing, true)?
+        };
+        // The onset search accepts a state finished by Newton (the window
+        // is judged on it; Newton moves P by FIRE's floor at most).
+        if onset && trial.pressure() > search.target && trial.pressure() < upper {
+            trial = ctx.finish_fire_state(trial)?;
+        }
         let p = trial.pressure();
         // The box length is rounded, so the trial's phi can differ from the
         // one asked for by a few ulps. Halving always reaches `tiny`; a

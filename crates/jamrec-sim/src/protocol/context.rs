@@ -334,7 +334,34 @@ impl<'a, const D: usize> Context<'a, D> {
 
     /// Reference mode: FIRE to its floor, then the rattlers placed at the
     /// centre of their cages ([`crate::minimize::place_rattlers`]).
-    fn relax_fire(&mut self, mut packing: Packing<D>) -> Result<RelaxedState<D>, ProtocolError> {
+    /// A state FIRE relaxed to its floor, finished as [`Self::relax`]
+    /// finishes one in the Newton protocol (Newton from it; FIRE again only
+    /// if Newton cannot), counted as the same minimization.
+    pub(super) fn finish_fire_state(
+        &mut self,
+        fire: RelaxedState<D>,
+    ) -> Result<RelaxedState<D>, ProtocolError> {
+        let (iterations, evaluations) = (fire.report.iterations, fire.force_evaluations);
+        let capped = fire.report.status == MinimizerStatus::IterationCap;
+        let mut t = self.relax_newton(fire.packing, true)?;
+        self.counters.minimizations -= 1;
+        t.report.iterations += iterations;
+        t.force_evaluations += evaluations;
+        // One minimization, one cap at most: FIRE's cap (counted when it
+        // happened) stays flagged on the finished state.
+        if capped {
+            if t.fire_capped || t.report.status == MinimizerStatus::IterationCap {
+                self.counters.iteration_caps -= 1;
+            }
+            t.fire_capped = true;
+        }
+        Ok(t)
+    }
+
+    pub(super) fn relax_fire(
+        &mut self,
+        mut packing: Packing<D>,
+    ) -> Result<RelaxedState<D>, ProtocolError> {
         self.check_box(&packing)?;
         let t0 = Instant::now();
         let report: FireReport = minimize(&mut packing, &mut self.field, &self.params.fire);

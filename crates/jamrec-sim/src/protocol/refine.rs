@@ -55,7 +55,7 @@
 use super::context::Context;
 use super::encode::{StepLabel, displacements, max_norm_backbone, step_message};
 use super::state::LabeledState;
-use super::{ProtocolError, RelaxedState};
+use super::{ProtocolError, ProtocolMode, RelaxedState};
 use crate::elastic::{FoldPush, NewtonStatus};
 use crate::msg;
 
@@ -995,7 +995,18 @@ pub const UNJAMMED_MAX_STEPS: u32 = 64;
 /// needs tens of thousands of iterations per trial at alpha = 2.5) or the
 /// ends are [`REFINE_ULPS`] ulps of phi apart. Returns the trials run and
 /// whether [`UNJAMMED_MAX_STEPS`] ended it first; each trial is emitted as a
-/// compression step (`Below`: still unjammed).
+/// compression step (`Below`: not re-jammed).
+///
+/// In the Newton protocol a trial re-jams only into a balanced state
+/// ([`super::encode::is_converged`]). Just above the re-jamming point FIRE
+/// stops on its absolute force tolerance while the contact forces are no
+/// larger than that tolerance (2D N = 64 alpha 5/2 seed 9 on the
+/// reference's onset: P = 4.5e-16, the largest net force 0.86 of the mean
+/// contact force, its Hessian not positive definite, so Newton cannot
+/// finish it). Such a state is no jammed packing: it raises the bracket's
+/// lower bound in phi, and `a` stays the last unjammed state. Taken as the
+/// re-jammed end it sent the walk onto a family it could not follow, and
+/// the run looped there.
 pub fn bisect_in_phi<const D: usize>(
     ctx: &mut Context<'_, D>,
     a: &mut LabeledState<D>,
@@ -1004,15 +1015,18 @@ pub fn bisect_in_phi<const D: usize>(
     p_resolved: f64,
 ) -> Result<(u32, bool), ProtocolError> {
     let net_a = ctx.bracket_network(&a.state);
+    let newton = ctx.params.protocol.mode == ProtocolMode::Newton;
+    // The bracket's lower bound: `a`, or an unbalanced trial above it.
+    let mut lo_phi = a.state.phi();
     let mut steps = 0;
-    while b.state.phi() - a.state.phi() > REFINE_ULPS * f64::EPSILON * a.state.phi()
+    while b.state.phi() - lo_phi > REFINE_ULPS * f64::EPSILON * lo_phi
         && b.state.pressure() > p_resolved
     {
         if steps >= UNJAMMED_MAX_STEPS {
             return Ok((steps, true));
         }
-        let phi = 0.5 * (a.state.phi() + b.state.phi());
-        if !(phi > a.state.phi() && phi < b.state.phi()) {
+        let phi = 0.5 * (lo_phi + b.state.phi());
+        if !(phi > lo_phi && phi < b.state.phi()) {
             break;
         }
         let mut packing = a.state.packing.clone();
@@ -1020,16 +1034,34 @@ pub fn bisect_in_phi<const D: usize>(
         let trial = ctx.relax(packing, false)?;
         let step = ctx.next_step();
         let on_a = ctx.bracket_network(&trial) == net_a;
+        let unbalanced = !on_a && newton && !super::encode::is_converged(&trial);
         let dphi = phi - a.state.phi();
-        let target = if on_a { a.target } else { b.target };
-        emit_trial(ctx, &trial, step, target_index, target, dphi, on_a)?;
+        let target = if on_a || unbalanced {
+            a.target
+        } else {
+            b.target
+        };
+        emit_trial(
+            ctx,
+            &trial,
+            step,
+            target_index,
+            target,
+            dphi,
+            on_a || unbalanced,
+        )?;
         steps += 1;
+        if unbalanced {
+            lo_phi = trial.phi();
+            continue;
+        }
         let next = LabeledState {
             state: trial,
             target,
             step,
         };
         if on_a {
+            lo_phi = next.state.phi();
             *a = next;
         } else {
             *b = next;

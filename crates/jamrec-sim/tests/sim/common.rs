@@ -122,3 +122,28 @@ pub fn dilate<const D: usize>(p: &mut Packing<D>, s: f64) {
     }
     p.sim_box.box_len *= lam;
 }
+
+/// The largest net force on a non-rattler from the backbone's own contacts
+/// (contacts between non-rattlers), over the mean backbone contact force,
+/// in units of its rounding floor `eps (L k_max + f_max) / <|f|>`; computed
+/// here from the contact list, not by the simulator's balance routine.
+pub fn backbone_balance_floors<const D: usize>(p: &Packing<D>, obs: &Observables<D>) -> f64 {
+    let mut f = vec![Vector::<D>::zeros(); p.len()];
+    let (mut kmax, mut fmax) = (0.0f64, 0.0f64);
+    for c in &obs.contacts {
+        if obs.rattler[c.i] || obs.rattler[c.j] {
+            continue;
+        }
+        let fij = c.rij * (-c.terms.du / c.r);
+        f[c.i] += fij;
+        f[c.j] -= fij;
+        kmax = kmax.max(c.terms.d2u);
+        fmax = fmax.max(-c.terms.du);
+    }
+    // (max|F| / <|f|>) / (eps (L k_max + f_max) / <|f|>): the mean cancels.
+    let worst = (0..p.len())
+        .filter(|&i| !obs.rattler[i])
+        .map(|i| f[i].norm())
+        .fold(0.0, f64::max);
+    worst / (f64::EPSILON * (p.sim_box.box_len * kmax + fmax))
+}

@@ -12,4 +12,5 @@ mod pressure_max;
 mod protocol;
 mod rattlers;
 mod reference;
+mod rejamming;
 mod space;

@@ -23,31 +23,6 @@ fn smallest_gap<const D: usize>(p: &Packing<D>, k: usize) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-/// The largest net force on a non-rattler from the backbone's own contacts
-/// (contacts between non-rattlers), over the mean backbone contact force,
-/// in units of its rounding floor `eps (L k_max + f_max) / <|f|>`; computed
-/// here from the contact list, not by the simulator's balance routine.
-fn backbone_balance_floors<const D: usize>(p: &Packing<D>, obs: &Observables<D>) -> f64 {
-    let mut f = vec![Vector::<D>::zeros(); p.len()];
-    let (mut kmax, mut fmax) = (0.0f64, 0.0f64);
-    for c in &obs.contacts {
-        if obs.rattler[c.i] || obs.rattler[c.j] {
-            continue;
-        }
-        let fij = c.rij * (-c.terms.du / c.r);
-        f[c.i] += fij;
-        f[c.j] -= fij;
-        kmax = kmax.max(c.terms.d2u);
-        fmax = fmax.max(-c.terms.du);
-    }
-    // (max|F| / <|f|>) / (eps (L k_max + f_max) / <|f|>): the mean cancels.
-    let worst = (0..p.len())
-        .filter(|&i| !obs.rattler[i])
-        .map(|i| f[i].norm())
-        .fold(0.0, f64::max);
-    worst / (f64::EPSILON * (p.sim_box.box_len * kmax + fmax))
-}
-
 /// A Newton-converged packing near jamming with at least one rattler.
 fn with_rattlers<const D: usize>(alpha: f64) -> (Packing<D>, Observables<D>) {
     let phi = if D == 2 { 0.86 } else { 0.66 };
@@ -80,7 +55,7 @@ fn check<const D: usize>(alpha: f64) {
             -g / (f64::EPSILON * l)
         );
     }
-    let floors = backbone_balance_floors(&p, &obs);
+    let floors = common::backbone_balance_floors(&p, &obs);
     assert!(floors <= 4.0, "D={D} alpha={alpha}: {floors} floors");
     // Move every rattler at random inside its cage (by up to 0.4 of its
     // smallest gap, so it overlaps nothing) and run Newton again: every
