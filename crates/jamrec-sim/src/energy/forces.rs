@@ -116,6 +116,31 @@ impl<const D: usize> ForceField<D> {
         s
     }
 
+    /// Gershgorin's bound on the largest eigenvalue of the Hessian: twice
+    /// the largest sum, over one particle's overlapping pairs, of the pair
+    /// block's norm `max(|U''|, |U'| / r)` (radial and transverse
+    /// stiffness). Zero without contacts.
+    #[must_use]
+    pub fn hessian_row_bound(&mut self, packing: &Packing<D>) -> f64 {
+        self.refresh(packing);
+        let b = &packing.sim_box;
+        let mut rows = vec![0.0f64; packing.len()];
+        for &[i, j] in self.neighbors.pairs() {
+            let (i, j) = (i as usize, j as usize);
+            let d = b.min_image(packing.positions[i] - packing.positions[j]);
+            let sigma = 0.5 * (packing.diameters[i] + packing.diameters[j]);
+            let r2 = d.norm_squared();
+            if r2 < sigma * sigma {
+                let r = r2.sqrt();
+                let t = self.potential.pair(r, sigma);
+                let k = t.d2u.abs().max(t.du.abs() / r);
+                rows[i] += k;
+                rows[j] += k;
+            }
+        }
+        2.0 * rows.into_iter().fold(0.0, f64::max)
+    }
+
     /// Forces `f_i = -dU/dx_i` into `forces` (overwritten); returns `U`.
     pub fn energy_forces(&mut self, packing: &Packing<D>, forces: &mut [Vector<D>]) -> f64 {
         self.refresh(packing);

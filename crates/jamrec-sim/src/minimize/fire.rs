@@ -37,6 +37,12 @@
 //! the largest force is below a given fraction of the mean contact force
 //! (checked every [`HANDOFF_CHECK_EVERY`] iterations): the state is then close
 //! enough for Newton's method (`crate::elastic::newton`) to finish it.
+//!
+//! [`minimize_with_step_control`] lets the time step follow the contacts'
+//! stiffness ([`StepControl`]): the fixed `dt_max = 0.5` is the stability
+//! limit of the stiffest alpha = 2 contacts, but for alpha > 2 the pair
+//! stiffness `(alpha - 1) delta^(alpha - 2)` vanishes with the overlap, and
+//! near jamming the limit `2 / sqrt(lambda_max)` lies 1e1 to 1e3 above it.
 
 use crate::energy::ForceField;
 use crate::space::{Packing, Vector};
@@ -169,6 +175,41 @@ impl FireParams {
     }
 }
 
+/// A time-step ceiling from the Hessian's largest eigenvalue, and a cap on
+/// how far a particle moves in one step (issue 19 item 2). The ceiling is
+/// `courant * 2 / sqrt(lambda_bound)`, where `lambda_bound >= lambda_max`
+/// is Gershgorin's bound on the Hessian (twice the largest sum over one
+/// particle's contacts of the pair block's norm,
+/// [`ForceField::hessian_row_bound`]), refreshed every `stall_window / 4`
+/// iterations with the floor; it is never below `FireParams::dt_max` (for
+/// alpha = 2 the ceiling is about `dt_max` already) and at most
+/// `dt_ceiling`. A step that would move some particle further than
+/// `max_move` (in small diameters) is shortened to that distance, so a new
+/// contact cannot become stiff within one step unnoticed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepControl {
+    /// Fraction of the stability limit `2 / sqrt(lambda_bound)`. Default
+    /// 0.8: the bound is 1.9 to 2.2 times `lambda_max` in 2D and 2.7 to 3.5
+    /// times in 3D (`tests/sim/fire_step.rs`), so the step stays below 0.6
+    /// of the true limit `2 / sqrt(lambda_max)`.
+    pub courant: f64,
+    /// Largest move of a particle in one step, in small diameters.
+    /// Default 0.02 (the neighbour skin is 0.3).
+    pub max_move: f64,
+    /// Largest time step. Default 50 (100 `dt_max`).
+    pub dt_ceiling: f64,
+}
+
+impl Default for StepControl {
+    fn default() -> Self {
+        Self {
+            courant: 0.8,
+            max_move: 0.02,
+            dt_ceiling: 50.0,
+        }
+    }
+}
+
 /// How a minimization ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum MinimizerStatus {
@@ -233,7 +274,38 @@ pub fn minimize_to_handoff<const D: usize>(
     params: &FireParams,
     handoff: Option<f64>,
 ) -> FireReport {
+    minimize_with_step_control(packing, field, params, handoff, None)
+}
+
+/// [`minimize_to_handoff`] with the time step following the contacts'
+/// stiffness when `control` is given ([`StepControl`]).
+pub fn minimize_with_step_control<const D: usize>(
+    packing: &mut Packing<D>,
+    field: &mut ForceField<D>,
+    params: &FireParams,
+    handoff: Option<f64>,
+    control: Option<StepControl>,
+) -> FireReport {
     let n = packing.len();
+    // The largest time step: FIRE's own, or the stiffness ceiling.
+    let ceiling = |packing: &Packing<D>, field: &mut ForceField<D>| match control {
+        None => params.dt_max,
+        Some(c) => {
+            let bound = field.hessian_row_bound(packing);
+            let limit = if bound > 0.0 {
+                c.courant * 2.0 / bound.sqrt()
+            } else {
+                c.dt_ceiling
+            };
+            limit.clamp(params.dt_max, c.dt_ceiling.max(params.dt_max))
+        }
+    };
+    let mut dt_top = ceiling(packing, field);
+    let small = packing
+        .diameters
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min);
     let mut v = vec![Vector::<D>::zeros(); n];
     let mut f = vec![Vector::<D>::zeros(); n];
     let mut energy = field.energy_forces(packing, &mut f);
@@ -259,6 +331,10 @@ pub fn minimize_to_handoff<const D: usize>(
         let fsq = mean_force_sq(&f);
         if iterations > 0 && iterations.is_multiple_of(refresh_every) {
             floor = floor_bound(packing, field);
+            if control.is_some() {
+                dt_top = ceiling(packing, field);
+                dt = dt.min(dt_top);
+            }
         }
         if let Some(h) = handoff
             && iterations.is_multiple_of(HANDOFF_CHECK_EVERY)
@@ -326,7 +402,7 @@ pub fn minimize_to_handoff<const D: usize>(
         if power > 0.0 {
             n_positive += 1;
             if n_positive > params.n_min {
-                dt = (dt * params.f_inc).min(params.dt_max);
+                dt = (dt * params.f_inc).min(dt_top);
                 mix *= params.f_alpha;
             }
         } else {
@@ -351,8 +427,17 @@ pub fn minimize_to_handoff<const D: usize>(
                 *v = *v * (1.0 - mix) + *f * scale;
             }
         }
+        // The move cap shortens this step only; dt itself is kept.
+        let step = match control {
+            Some(c) => {
+                let vmax = v.iter().fold(0.0f64, |m, v| m.max(v.norm()));
+                let reach = c.max_move * small;
+                if vmax * dt > reach { reach / vmax } else { dt }
+            }
+            None => dt,
+        };
         for (x, v) in packing.positions.iter_mut().zip(&v) {
-            *x += *v * dt;
+            *x += *v * step;
         }
         energy = field.energy_forces(packing, &mut f);
         iterations += 1;

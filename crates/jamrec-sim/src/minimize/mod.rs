@@ -8,6 +8,6 @@ mod fire;
 pub use cage::{CageReport, min_norm_point, place_one, place_rattlers};
 
 pub use fire::{
-    FireParams, FireParamsError, FireReport, HANDOFF_CHECK_EVERY, MinimizerStatus, minimize,
-    minimize_to_handoff,
+    FireParams, FireParamsError, FireReport, HANDOFF_CHECK_EVERY, MinimizerStatus, StepControl,
+    minimize, minimize_to_handoff, minimize_with_step_control,
 };

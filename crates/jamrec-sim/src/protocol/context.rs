@@ -6,7 +6,9 @@ use std::time::{Duration, Instant};
 use super::{ProtocolError, ProtocolMode, RelaxedState, RunParams};
 use crate::elastic::{NewtonReport, NewtonStatus, newton_polish};
 use crate::energy::ForceField;
-use crate::minimize::{FireReport, MinimizerStatus, minimize, minimize_to_handoff};
+use crate::minimize::{
+    FireReport, MinimizerStatus, StepControl, minimize, minimize_with_step_control,
+};
 use crate::record::{Message, Sink};
 use crate::space::Packing;
 
@@ -114,7 +116,7 @@ impl<'a, const D: usize> Context<'a, D> {
     ) -> Result<RelaxedState<D>, ProtocolError> {
         match self.params.protocol.mode {
             ProtocolMode::Reference => self.relax_fire(packing),
-            ProtocolMode::Newton => self.relax_newton(packing, warm),
+            ProtocolMode::Newton => self.relax_newton(packing, warm, Some(StepControl::default())),
         }
     }
 
@@ -179,10 +181,17 @@ impl<'a, const D: usize> Context<'a, D> {
     /// FIRE on to its floor and Newton once more. A state Newton could not
     /// finish is `NewtonFailed`, with Newton's outcome in `RelaxedState::newton`
     /// (format 1.3; before, it kept FIRE's status).
+    ///
+    /// `control` lets FIRE's time step follow the contacts' stiffness
+    /// ([`StepControl`], issue 19 item 2): on in every relaxation of the
+    /// Newton protocol (escapes past instabilities, re-jammings, steps below
+    /// jamming after a collapse) except the onset search's, which stays the
+    /// reference's ([`Self::finish_fire_state`]).
     fn relax_newton(
         &mut self,
         packing: Packing<D>,
         warm: bool,
+        control: Option<StepControl>,
     ) -> Result<RelaxedState<D>, ProtocolError> {
         self.check_box(&packing)?;
         let t0 = Instant::now();
@@ -206,7 +215,13 @@ impl<'a, const D: usize> Context<'a, D> {
         }
         let mut packing = packing;
         let handoff = Some(self.params.protocol.newton_handoff).filter(|&h| h > 0.0);
-        let fr = minimize_to_handoff(&mut packing, &mut self.field, &self.params.fire, handoff);
+        let fr = minimize_with_step_control(
+            &mut packing,
+            &mut self.field,
+            &self.params.fire,
+            handoff,
+            control,
+        );
         self.count_fire(&fr);
         let mut iterations = fr.iterations;
         let mut status = fr.status;
@@ -259,7 +274,13 @@ impl<'a, const D: usize> Context<'a, D> {
                 break;
             }
             self.counters.newton_fallbacks += 1;
-            let fr = minimize(&mut packing, &mut self.field, &self.params.fire);
+            let fr = minimize_with_step_control(
+                &mut packing,
+                &mut self.field,
+                &self.params.fire,
+                None,
+                control,
+            );
             self.count_fire(&fr);
             iterations += fr.iterations;
             status = fr.status;
@@ -343,7 +364,7 @@ impl<'a, const D: usize> Context<'a, D> {
     ) -> Result<RelaxedState<D>, ProtocolError> {
         let (iterations, evaluations) = (fire.report.iterations, fire.force_evaluations);
         let capped = fire.report.status == MinimizerStatus::IterationCap;
-        let mut t = self.relax_newton(fire.packing, true)?;
+        let mut t = self.relax_newton(fire.packing, true, None)?;
         self.counters.minimizations -= 1;
         t.report.iterations += iterations;
         t.force_evaluations += evaluations;

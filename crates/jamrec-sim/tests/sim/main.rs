@@ -5,6 +5,7 @@
 
 mod common;
 mod derivatives;
+mod fire_step;
 mod fold;
 mod moduli;
 mod newton;
