@@ -185,7 +185,10 @@ impl FireParams {
 /// alpha = 2 the ceiling is about `dt_max` already) and at most
 /// `dt_ceiling`. A step that would move some particle further than
 /// `max_move` (in small diameters) is shortened to that distance, so a new
-/// contact cannot become stiff within one step unnoticed.
+/// contact deepens by at most that much per step between two refreshes of
+/// the ceiling (FIRE's `F.v <= 0` reset catches a step that turns out too
+/// long), and FIRE 2.0's half step back is never longer than half the
+/// last move.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StepControl {
     /// Fraction of the stability limit `2 / sqrt(lambda_bound)`. Default
@@ -306,6 +309,8 @@ pub fn minimize_with_step_control<const D: usize>(
         .iter()
         .copied()
         .fold(f64::INFINITY, f64::min);
+    // The last move's time step (the move cap may shorten it below dt).
+    let mut last_step = f64::INFINITY;
     let mut v = vec![Vector::<D>::zeros(); n];
     let mut f = vec![Vector::<D>::zeros(); n];
     let mut energy = field.energy_forces(packing, &mut f);
@@ -409,9 +414,11 @@ pub fn minimize_with_step_control<const D: usize>(
             n_positive = 0;
             dt = (dt * params.f_dec).max(params.dt_min);
             mix = params.alpha_start;
-            // FIRE 2.0: step back half a step before stopping.
+            // FIRE 2.0: step back half a step before stopping (half the
+            // last move at most, when the move cap shortened it).
+            let back = (0.5 * dt).min(0.5 * last_step);
             for (x, v) in packing.positions.iter_mut().zip(&mut v) {
-                *x -= *v * (0.5 * dt);
+                *x -= *v * back;
                 *v = Vector::<D>::zeros();
             }
         }
@@ -439,6 +446,7 @@ pub fn minimize_with_step_control<const D: usize>(
         for (x, v) in packing.positions.iter_mut().zip(&v) {
             *x += *v * step;
         }
+        last_step = step;
         energy = field.energy_forces(packing, &mut f);
         iterations += 1;
     }

@@ -103,8 +103,8 @@ pub fn reach_target<const D: usize>(
     // two protocols' onset packings differed (seed 6: a trial at
     // P = 1.1e-12 for the reference's FIRE came out unjammed).
     let onset = ctx.params.protocol.mode == ProtocolMode::Newton
-        && from.pressure() == 0.0
-        && search.target_index == 0;
+        && ctx.before_onset()
+        && from.pressure() == 0.0;
     let newton = ctx.params.protocol.mode == ProtocolMode::Newton && !onset;
     // Below jamming (P = 0) the Newton protocol steps exactly as the
     // reference does, so that FIRE reaches the same onset packing.

@@ -103,9 +103,28 @@ pub struct Context<'a, const D: usize> {
     pub sink: &'a mut dyn Sink,
     /// Counters.
     pub counters: Counters,
+    /// FIRE's time-step control in the Newton protocol's relaxations
+    /// ([`StepControl`]): `None` until the onset is accepted (the first
+    /// seed or ladder state; the search for it, and the relaxation of the
+    /// random start before it, are the reference's), then on
+    /// ([`Self::onset_accepted`]).
+    pub fire_control: Option<StepControl>,
 }
 
 impl<'a, const D: usize> Context<'a, D> {
+    /// The onset (a jammed seed or ladder state) is accepted: from now on
+    /// FIRE's time step follows the contacts' stiffness.
+    pub fn onset_accepted(&mut self) {
+        self.fire_control = Some(StepControl::default());
+    }
+
+    /// Whether the onset is still being searched for (no jammed seed or
+    /// ladder state accepted yet).
+    #[must_use]
+    pub fn before_onset(&self) -> bool {
+        self.fire_control.is_none()
+    }
+
     /// Minimizes `packing`, counts it and measures the result. `warm`: the
     /// packing is a force-balanced state changed a little (compressed, or
     /// its potential switched), so Newton's method is tried on it first.
@@ -116,7 +135,7 @@ impl<'a, const D: usize> Context<'a, D> {
     ) -> Result<RelaxedState<D>, ProtocolError> {
         match self.params.protocol.mode {
             ProtocolMode::Reference => self.relax_fire(packing),
-            ProtocolMode::Newton => self.relax_newton(packing, warm, Some(StepControl::default())),
+            ProtocolMode::Newton => self.relax_newton(packing, warm, self.fire_control),
         }
     }
 
@@ -184,9 +203,9 @@ impl<'a, const D: usize> Context<'a, D> {
     ///
     /// `control` lets FIRE's time step follow the contacts' stiffness
     /// ([`StepControl`], issue 19 item 2): on in every relaxation of the
-    /// Newton protocol (escapes past instabilities, re-jammings, steps below
-    /// jamming after a collapse) except the onset search's, which stays the
-    /// reference's ([`Self::finish_fire_state`]).
+    /// Newton protocol after the onset (escapes past instabilities,
+    /// re-jammings, steps below jamming after a collapse), off before it
+    /// ([`Self::fire_control`]) and in [`Self::finish_fire_state`].
     fn relax_newton(
         &mut self,
         packing: Packing<D>,
@@ -366,6 +385,13 @@ impl<'a, const D: usize> Context<'a, D> {
         let capped = fire.report.status == MinimizerStatus::IterationCap;
         let mut t = self.relax_newton(fire.packing, true, None)?;
         self.counters.minimizations -= 1;
+        // Newton alone finished it, but after FIRE's iterations: not a
+        // Newton-only minimization (a resumed run counts those from the
+        // messages, `fire_iterations == 0`).
+        if t.report.iterations == 0 && t.report.status == MinimizerStatus::Newton && iterations > 0
+        {
+            self.counters.newton_only -= 1;
+        }
         t.report.iterations += iterations;
         t.force_evaluations += evaluations;
         // One minimization, one cap at most: FIRE's cap (counted when it

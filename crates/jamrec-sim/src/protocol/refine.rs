@@ -1051,8 +1051,10 @@ pub fn bisect_in_phi<const D: usize>(
             on_a || unbalanced,
         )?;
         steps += 1;
+        // The box is rounded: a trial's phi can land a few ulps below the
+        // midpoint, so the lower bound never moves down.
         if unbalanced {
-            lo_phi = trial.phi();
+            lo_phi = lo_phi.max(trial.phi());
             continue;
         }
         let next = LabeledState {
@@ -1061,7 +1063,7 @@ pub fn bisect_in_phi<const D: usize>(
             step,
         };
         if on_a {
-            lo_phi = next.state.phi();
+            lo_phi = lo_phi.max(next.state.phi());
             *a = next;
         } else {
             *b = next;

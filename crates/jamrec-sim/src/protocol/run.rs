@@ -160,6 +160,7 @@ fn run_inner<const D: usize>(
         field,
         sink,
         counters,
+        fire_control: None,
     };
     if resume.is_some() {
         let potential = PowerLaw::new(params.alpha).ok_or(InvalidParams::Alpha {
@@ -360,6 +361,7 @@ fn ladder<const D: usize>(
             target_index: 0,
         };
         let (r, _) = accept(reach_target(ctx, &current, search)?);
+        ctx.onset_accepted();
         // The seed state (alpha = 2) with its moduli.
         let seed_label = StateLabel {
             state_index: 0,
@@ -470,6 +472,11 @@ fn ladder_from<const D: usize>(
 ) -> Result<(), ProtocolError> {
     let p = &ctx.params.protocol;
     let walking = p.mode == ProtocolMode::Newton && p.bracket_changes;
+    // A jammed start (the switched state, or a resumed ladder state) is
+    // past the onset.
+    if current.pressure() > 0.0 {
+        ctx.onset_accepted();
+    }
     let mut skipped = 0u32;
     // The walk's state (the last change's upper end when a target was
     // skipped) and the changes found since the last ladder state.
@@ -558,6 +565,7 @@ fn ladder_from<const D: usize>(
             }
         };
         walker = None;
+        ctx.onset_accepted();
         let label = StateLabel {
             state_index: k as u64,
             step: r.step,
