@@ -1,6 +1,6 @@
 //! Energy and forces of a packing: the hot kernel of every minimization.
 
-use super::PowerLaw;
+use super::{PairTerms, PowerLaw};
 use crate::space::{NeighborList, NeighborParams, Packing, Vector};
 
 /// Scales of the pair forces over the overlapping pairs (all zero without).
@@ -65,19 +65,30 @@ impl<const D: usize> ForceField<D> {
     /// Total potential energy `U = sum_{i<j} U(r_ij)`.
     #[must_use]
     pub fn energy(&mut self, packing: &Packing<D>) -> f64 {
+        let mut u = 0.0;
+        self.for_each_overlap(packing, |_, _, _, t| u += t.energy);
+        u
+    }
+
+    /// Calls `f(i, j, r, terms)` for every overlapping pair `i < j` of the
+    /// neighbour list, in its order (the list is refreshed first).
+    fn for_each_overlap(
+        &mut self,
+        packing: &Packing<D>,
+        mut f: impl FnMut(usize, usize, f64, PairTerms),
+    ) {
         self.refresh(packing);
         let b = &packing.sim_box;
-        let mut u = 0.0;
         for &[i, j] in self.neighbors.pairs() {
             let (i, j) = (i as usize, j as usize);
             let d = b.min_image(packing.positions[i] - packing.positions[j]);
             let sigma = 0.5 * (packing.diameters[i] + packing.diameters[j]);
             let r2 = d.norm_squared();
             if r2 < sigma * sigma {
-                u += self.potential.pair(r2.sqrt(), sigma).energy;
+                let r = r2.sqrt();
+                f(i, j, r, self.potential.pair(r, sigma));
             }
         }
-        u
     }
 
     /// The largest pair stiffness `max U''` and pair force `max |U'|` over
@@ -93,23 +104,14 @@ impl<const D: usize> ForceField<D> {
     /// stiffness and force, mean force, count (see [`ForceScales`]).
     #[must_use]
     pub fn force_scales(&mut self, packing: &Packing<D>) -> ForceScales {
-        self.refresh(packing);
-        let b = &packing.sim_box;
         let mut s = ForceScales::default();
         let mut sum = 0.0;
-        for &[i, j] in self.neighbors.pairs() {
-            let (i, j) = (i as usize, j as usize);
-            let d = b.min_image(packing.positions[i] - packing.positions[j]);
-            let sigma = 0.5 * (packing.diameters[i] + packing.diameters[j]);
-            let r2 = d.norm_squared();
-            if r2 < sigma * sigma {
-                let t = self.potential.pair(r2.sqrt(), sigma);
-                s.k_max = s.k_max.max(t.d2u);
-                s.f_max = s.f_max.max(-t.du);
-                sum += -t.du;
-                s.contacts += 1;
-            }
-        }
+        self.for_each_overlap(packing, |_, _, _, t| {
+            s.k_max = s.k_max.max(t.d2u);
+            s.f_max = s.f_max.max(-t.du);
+            sum += -t.du;
+            s.contacts += 1;
+        });
         if s.contacts > 0 {
             s.f_mean = sum / s.contacts as f64;
         }
@@ -122,22 +124,12 @@ impl<const D: usize> ForceField<D> {
     /// stiffness). Zero without contacts.
     #[must_use]
     pub fn hessian_row_bound(&mut self, packing: &Packing<D>) -> f64 {
-        self.refresh(packing);
-        let b = &packing.sim_box;
         let mut rows = vec![0.0f64; packing.len()];
-        for &[i, j] in self.neighbors.pairs() {
-            let (i, j) = (i as usize, j as usize);
-            let d = b.min_image(packing.positions[i] - packing.positions[j]);
-            let sigma = 0.5 * (packing.diameters[i] + packing.diameters[j]);
-            let r2 = d.norm_squared();
-            if r2 < sigma * sigma {
-                let r = r2.sqrt();
-                let t = self.potential.pair(r, sigma);
-                let k = t.d2u.abs().max(t.du.abs() / r);
-                rows[i] += k;
-                rows[j] += k;
-            }
-        }
+        self.for_each_overlap(packing, |i, j, r, t| {
+            let k = t.d2u.abs().max(t.du.abs() / r);
+            rows[i] += k;
+            rows[j] += k;
+        });
         2.0 * rows.into_iter().fold(0.0, f64::max)
     }
 
