@@ -6,11 +6,18 @@
 //! pinned matrix is positive definite. Used by the analytic moduli
 //! ([`super::analytic_moduli`]), Newton's method ([`super::newton`]) and the
 //! tangent of a family ([`super::tangent`]).
+//!
+//! The symbolic analysis of a Cholesky factorization (the fill-reducing
+//! ordering and the elimination tree) depends on the matrix's sparsity
+//! pattern only, and along a family, in its trials and refinements, the
+//! pattern stays the same: the last analysis is kept per thread
+//! ([`cached_symbolic`]) and reused when the pattern is equal, which gives
+//! the same factor, bit for bit (issue 19 item 3).
 
 use faer::linalg::cholesky::llt::factor::LltError as DenseLltError;
 use faer::linalg::solvers::Solve;
 use faer::sparse::linalg::LltError;
-use faer::sparse::linalg::solvers::Llt;
+use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
 use faer::sparse::{CreationError, FaerError, SparseColMat, Triplet};
 use faer::{Mat, Side};
 
@@ -138,7 +145,8 @@ impl<const D: usize> PinnedFactor<D> {
         let (lower, _) = triplets(bb, &index.index);
         let a = SparseColMat::<usize, f64>::try_new_from_triplets(dim, dim, &lower)
             .map_err(HessianError::Assembly)?;
-        let llt = a.sp_cholesky(Side::Lower)?;
+        let symbolic = cached_symbolic(&a)?;
+        let llt = Llt::try_new_with_symbolic(symbolic, a.as_ref(), Side::Lower)?;
         Ok(Self { index, llt })
     }
 
@@ -176,6 +184,36 @@ impl<const D: usize> PinnedFactor<D> {
     pub fn solve(&self, b: &[Vector<D>]) -> Vec<Vector<D>> {
         scatter(&self.index, &self.solve_mat(&self.gather(&[b])), b.len())
     }
+}
+
+/// A symbolic analysis with the pattern (column pointers, row indices) it
+/// was made for.
+type CachedSymbolic = (Vec<usize>, Vec<usize>, SymbolicLlt<usize>);
+
+thread_local! {
+    /// The last symbolic Cholesky analysis of this thread.
+    static SYMBOLIC: std::cell::RefCell<Option<CachedSymbolic>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// The symbolic analysis of `a`'s lower triangle: this thread's last one
+/// when its pattern is `a`'s, else a new one (then kept). A pure function
+/// of the pattern, so a run's messages do not depend on what was cached.
+fn cached_symbolic(a: &SparseColMat<usize, f64>) -> Result<SymbolicLlt<usize>, HessianError> {
+    let pattern = a.symbolic();
+    let (cols, rows) = (pattern.col_ptr(), pattern.row_idx());
+    SYMBOLIC.with(|cell| {
+        let mut cache = cell.borrow_mut();
+        if let Some((c, r, s)) = cache.as_ref()
+            && c.as_slice() == cols
+            && r.as_slice() == rows
+        {
+            return Ok(s.clone());
+        }
+        let s = SymbolicLlt::try_new(pattern, Side::Lower).map_err(LltError::Generic)?;
+        *cache = Some((cols.to_vec(), rows.to_vec(), s.clone()));
+        Ok(s)
+    })
 }
 
 /// Removes the mean over non-rattlers from `u` (the translations), leaving
