@@ -152,3 +152,58 @@ fn loose_minimization_degrades_numeric_g_and_the_floor_recovers_it() {
         "{r_loose:.1e} vs {r_floor:.1e}"
     );
 }
+
+/// The symbolic analysis kept per thread (`elastic::hessian`) gives the
+/// factor a fresh analysis gives, bit for bit: a backbone factored after
+/// another with the same pattern (the same packing compressed by 1e-9, so
+/// the same contacts) solves exactly as the same backbone factored first in
+/// a new thread, whose cache is empty.
+#[test]
+fn a_reused_symbolic_analysis_gives_the_same_factor_bit_for_bit() {
+    use jamrec_sim::elastic::{Backbone, PinnedFactor};
+    use jamrec_sim::energy::Observables;
+    use jamrec_sim::space::Vector;
+    for (d2, alpha) in [(true, 2.0), (true, 2.5), (false, 2.0)] {
+        fn solve<const D: usize>(alpha: f64) -> (Vec<f64>, Vec<f64>) {
+            let p = crate::common::relaxed::<D>(64, alpha, 1);
+            let mut q = p.clone();
+            q.scale_to_phi(p.phi() * (1.0 + 1e-9));
+            let backbone = |x: &jamrec_sim::space::Packing<D>| {
+                let obs = Observables::measure(x, &mut crate::common::field(x, alpha));
+                (obs.network(), Backbone::new(&obs, x.sim_box.volume()))
+            };
+            let ((n1, b1), (n2, b2)) = (backbone(&p), backbone(&q));
+            assert_eq!(n1, n2, "the compression keeps the contacts");
+            let rhs: Vec<Vector<D>> = (0..p.len())
+                .map(|i| Vector::<D>::from_fn(|a, _| ((i * D + a) as f64 * 0.37).sin()))
+                .collect();
+            let flat = |u: Vec<Vector<D>>| {
+                u.iter()
+                    .flat_map(|v| v.iter().copied())
+                    .collect::<Vec<f64>>()
+            };
+            // This thread: b1 first, then b2 with b1's analysis.
+            PinnedFactor::new(&b1).expect("stable");
+            let cached = flat(PinnedFactor::new(&b2).expect("stable").solve(&rhs));
+            // A new thread: b2 analysed afresh.
+            let fresh = std::thread::scope(|s| {
+                s.spawn(|| flat(PinnedFactor::new(&b2).expect("stable").solve(&rhs)))
+                    .join()
+                    .expect("the thread runs")
+            });
+            (cached, fresh)
+        }
+        let (cached, fresh) = if d2 {
+            solve::<2>(alpha)
+        } else {
+            solve::<3>(alpha)
+        };
+        assert!(
+            cached
+                .iter()
+                .zip(&fresh)
+                .all(|(a, b)| a.to_bits() == b.to_bits()),
+            "2D {d2} alpha {alpha}: the solutions differ"
+        );
+    }
+}
