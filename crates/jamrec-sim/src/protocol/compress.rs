@@ -103,7 +103,7 @@ pub fn reach_target<const D: usize>(
     // two protocols' onset packings differed (seed 6: a trial at
     // P = 1.1e-12 for the reference's FIRE came out unjammed).
     let onset = ctx.params.protocol.mode == ProtocolMode::Newton
-        && ctx.before_onset()
+        && !ctx.past_onset
         && from.pressure() == 0.0;
     let newton = ctx.params.protocol.mode == ProtocolMode::Newton && !onset;
     // Below jamming (P = 0) the Newton protocol steps exactly as the

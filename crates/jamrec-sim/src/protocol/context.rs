@@ -103,26 +103,18 @@ pub struct Context<'a, const D: usize> {
     pub sink: &'a mut dyn Sink,
     /// Counters.
     pub counters: Counters,
-    /// FIRE's time-step control in the Newton protocol's relaxations
-    /// ([`StepControl`]): `None` until the onset is accepted (the first
-    /// seed or ladder state; the search for it, and the relaxation of the
-    /// random start before it, are the reference's), then on
-    /// ([`Self::onset_accepted`]).
-    pub fire_control: Option<StepControl>,
+    /// Whether the onset (the first seed or ladder state) is accepted. Until
+    /// then the relaxations are the reference's; after it FIRE's time step
+    /// follows the contacts' stiffness in the Newton protocol
+    /// ([`StepControl`]).
+    pub past_onset: bool,
 }
 
 impl<'a, const D: usize> Context<'a, D> {
-    /// The onset (a jammed seed or ladder state) is accepted: from now on
-    /// FIRE's time step follows the contacts' stiffness.
-    pub fn onset_accepted(&mut self) {
-        self.fire_control = Some(StepControl::default());
-    }
-
-    /// Whether the onset is still being searched for (no jammed seed or
-    /// ladder state accepted yet).
-    #[must_use]
-    pub fn before_onset(&self) -> bool {
-        self.fire_control.is_none()
+    /// FIRE's time-step control of the Newton protocol's relaxations: on
+    /// once the onset is accepted.
+    fn fire_control(&self) -> Option<StepControl> {
+        self.past_onset.then(StepControl::default)
     }
 
     /// Minimizes `packing`, counts it and measures the result. `warm`: the
@@ -135,7 +127,7 @@ impl<'a, const D: usize> Context<'a, D> {
     ) -> Result<RelaxedState<D>, ProtocolError> {
         match self.params.protocol.mode {
             ProtocolMode::Reference => self.relax_fire(packing),
-            ProtocolMode::Newton => self.relax_newton(packing, warm, self.fire_control),
+            ProtocolMode::Newton => self.relax_newton(packing, warm, self.fire_control()),
         }
     }
 
@@ -205,7 +197,7 @@ impl<'a, const D: usize> Context<'a, D> {
     /// ([`StepControl`], issue 19 item 2): on in every relaxation of the
     /// Newton protocol after the onset (escapes past instabilities,
     /// re-jammings, steps below jamming after a collapse), off before it
-    /// ([`Self::fire_control`]) and in [`Self::finish_fire_state`].
+    /// ([`Self::past_onset`]) and in [`Self::finish_fire_state`].
     fn relax_newton(
         &mut self,
         packing: Packing<D>,
@@ -372,8 +364,6 @@ impl<'a, const D: usize> Context<'a, D> {
         t
     }
 
-    /// Reference mode: FIRE to its floor, then the rattlers placed at the
-    /// centre of their cages ([`crate::minimize::place_rattlers`]).
     /// A state FIRE relaxed to its floor, finished as [`Self::relax`]
     /// finishes one in the Newton protocol (Newton from it; FIRE again only
     /// if Newton cannot), counted as the same minimization.
@@ -405,6 +395,8 @@ impl<'a, const D: usize> Context<'a, D> {
         Ok(t)
     }
 
+    /// Reference mode: FIRE to its floor, then the rattlers placed at the
+    /// centre of their cages ([`crate::minimize::place_rattlers`]).
     pub(super) fn relax_fire(
         &mut self,
         mut packing: Packing<D>,

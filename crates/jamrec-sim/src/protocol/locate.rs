@@ -74,7 +74,7 @@ pub fn locate_change<const D: usize>(
         field,
         sink: &mut sink,
         counters: Counters::default(),
-        fire_control: Some(crate::minimize::StepControl::default()),
+        past_onset: true,
     };
     let lower = ctx.relax(packing, true)?;
     let band = crate::energy::band_pairs(&lower.packing, &mut ctx.field, &lower.obs.rattler);

@@ -1035,26 +1035,17 @@ pub fn bisect_in_phi<const D: usize>(
         let step = ctx.next_step();
         let on_a = ctx.bracket_network(&trial) == net_a;
         let unbalanced = !on_a && newton && !super::encode::is_converged(&trial);
+        let below = on_a || unbalanced;
         let dphi = phi - a.state.phi();
-        let target = if on_a || unbalanced {
-            a.target
-        } else {
-            b.target
-        };
-        emit_trial(
-            ctx,
-            &trial,
-            step,
-            target_index,
-            target,
-            dphi,
-            on_a || unbalanced,
-        )?;
+        let target = if below { a.target } else { b.target };
+        emit_trial(ctx, &trial, step, target_index, target, dphi, below)?;
         steps += 1;
         // The box is rounded: a trial's phi can land a few ulps below the
         // midpoint, so the lower bound never moves down.
-        if unbalanced {
+        if below {
             lo_phi = lo_phi.max(trial.phi());
+        }
+        if unbalanced {
             continue;
         }
         let next = LabeledState {
@@ -1063,7 +1054,6 @@ pub fn bisect_in_phi<const D: usize>(
             step,
         };
         if on_a {
-            lo_phi = lo_phi.max(next.state.phi());
             *a = next;
         } else {
             *b = next;

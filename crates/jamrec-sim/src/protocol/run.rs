@@ -160,7 +160,7 @@ fn run_inner<const D: usize>(
         field,
         sink,
         counters,
-        fire_control: None,
+        past_onset: false,
     };
     if resume.is_some() {
         let potential = PowerLaw::new(params.alpha).ok_or(InvalidParams::Alpha {
@@ -361,7 +361,7 @@ fn ladder<const D: usize>(
             target_index: 0,
         };
         let (r, _) = accept(reach_target(ctx, &current, search)?);
-        ctx.onset_accepted();
+        ctx.past_onset = true;
         // The seed state (alpha = 2) with its moduli.
         let seed_label = StateLabel {
             state_index: 0,
@@ -475,7 +475,7 @@ fn ladder_from<const D: usize>(
     // A jammed start (the switched state, or a resumed ladder state) is
     // past the onset.
     if current.pressure() > 0.0 {
-        ctx.onset_accepted();
+        ctx.past_onset = true;
     }
     let mut skipped = 0u32;
     // The walk's state (the last change's upper end when a target was
@@ -565,7 +565,7 @@ fn ladder_from<const D: usize>(
             }
         };
         walker = None;
-        ctx.onset_accepted();
+        ctx.past_onset = true;
         let label = StateLabel {
             state_index: k as u64,
             step: r.step,

@@ -2,7 +2,8 @@
 //! `minimize::StepControl`): the Gershgorin bound it uses lies above the
 //! Hessian's largest eigenvalue (computed here by a dense symmetric
 //! eigensolver), and near jamming at alpha = 5/2 the controlled FIRE reaches
-//! the same kind of minimum as plain FIRE, balanced, in fewer iterations.
+//! the same minimum as plain FIRE (network, and P to 1e-6) in fewer
+//! iterations.
 
 use jamrec_sim::energy::Observables;
 use jamrec_sim::minimize::{
