@@ -32,6 +32,14 @@
 //! the cage made by the backbone and the other rattlers, sweeping in index
 //! order until no rattler moves ([`CAGE_SWEEPS`] at most): the fixed point is
 //! the configuration in which every rattler is centred in its own cage.
+//! - A rattler none of whose cage's rattlers moved since its last placement
+//!   is not placed again (its placement is a function of its cage).
+//! - Rattlers whose active sets hold each other converge only linearly under
+//!   the sweeps (on 2D N = 256, 7 % of placements ran into the 30-sweep cap
+//!   with moves of 1e-11 to 1e-10 left). Once the sweeps' moves are small, the
+//!   equal-gap conditions of all coupled rattlers are solved together by
+//!   Newton's method (`joint_polish`), and the next sweep checks that each
+//!   rattler is then at the strict maximum of its own cage.
 //!
 //! A rattler whose largest smallest gap is negative has no force-free
 //! position: its cage has closed. Placed there it overlaps `d + 1` particles
@@ -89,18 +97,43 @@ pub fn place_rattlers<const D: usize>(packing: &mut Packing<D>, rattler: &[bool]
         return report;
     }
     let scale = packing.max_diameter();
-    let mut polished = vec![true; packing.len()];
+    let mut cages = Cages::new(packing, &movers, rattler, scale);
+    // Per mover: its active set at its last placement (particle indices),
+    // the placement count at its last placement and at its last move.
+    let mut sets: Vec<Option<Vec<usize>>> = vec![None; movers.len()];
+    let mut placed_at = vec![0u64; movers.len()];
+    let mut moved_at = vec![0u64; packing.len()];
+    let mut count = 0u64;
+    let mut joint_tries = 0;
     for sweep in 0..CAGE_SWEEPS {
         report.sweeps = sweep + 1;
         let mut largest = 0.0f64;
-        for &k in &movers {
-            let (rel, sigma) = cage(packing, k, scale);
-            if rel.is_empty() {
+        for (m, &k) in movers.iter().enumerate() {
+            // A placement is a function of the cage alone: a polished
+            // rattler none of whose cage's rattlers moved since is where
+            // placing it again would put it.
+            if sweep > 0
+                && sets[m].is_some()
+                && cages.rattlers_near[m]
+                    .iter()
+                    .all(|&j| moved_at[j] <= placed_at[m])
+            {
                 continue;
             }
-            let (y, _, ok) = place_one(&rel, &sigma, scale);
-            polished[k] = ok;
-            packing.positions[k] += y;
+            count += 1;
+            placed_at[m] = count;
+            let cage = cages.cage(packing, m);
+            if cage.rel.is_empty() {
+                sets[m] = Some(Vec::new());
+                continue;
+            }
+            let (y, _, set) = place_one_with_set(&cage.rel, &cage.sigma, scale);
+            sets[m] = set.map(|set| set.into_iter().map(|i| cage.ids[i]).collect());
+            if y != Vector::<D>::zeros() {
+                packing.positions[k] += y;
+                moved_at[k] = count;
+                cages.moved(m, y.norm());
+            }
             largest = largest.max(y.norm());
         }
         if sweep == 0 {
@@ -109,37 +142,252 @@ pub fn place_rattlers<const D: usize>(packing: &mut Packing<D>, rattler: &[bool]
         if largest <= 16.0 * f64::EPSILON * scale {
             break;
         }
+        // Rattlers that cage each other converge only linearly under the
+        // sweeps (each move of one shifts the other's centre by a fixed
+        // fraction of it). Once every active set is known, solve all their
+        // equal-gap conditions at once by Newton's method; the next sweep
+        // checks the result (a strict maximum for each rattler given the
+        // others) and goes on sweeping if it is not.
+        if sweep > 0 && joint_tries < JOINT_TRIES && largest <= JOINT_START * scale {
+            let all: Option<Vec<&Vec<usize>>> = sets.iter().map(Option::as_ref).collect();
+            if let Some(all) = all
+                && let Some(moves) = joint_polish(packing, &movers, rattler, &all, scale)
+            {
+                joint_tries += 1;
+                for (m, y) in moves.iter().enumerate() {
+                    if *y != Vector::<D>::zeros() {
+                        count += 1;
+                        packing.positions[movers[m]] += y;
+                        moved_at[movers[m]] = count;
+                        cages.moved(m, y.norm());
+                    }
+                }
+            }
+        }
     }
-    report.unpolished = movers.iter().filter(|&&k| !polished[k]).count();
-    for &k in &movers {
-        let (rel, sigma) = cage(packing, k, scale);
-        let t = rel
+    report.unpolished = sets.iter().filter(|s| s.is_none()).count();
+    for m in 0..movers.len() {
+        let cage = cages.cage(packing, m);
+        let t = cage
+            .rel
             .iter()
-            .zip(&sigma)
-            .fold(f64::INFINITY, |m, (r, s)| m.min(r.norm() - s));
+            .zip(&cage.sigma)
+            .fold(f64::INFINITY, |t, (r, s)| t.min(r.norm() - s));
         report.min_gap = report.min_gap.min(t);
     }
     report
 }
 
-/// The cage of particle `k`: minimum-image separations `x_k - x_j` and
-/// contact distances of every particle within [`CAGE_RANGE`] largest
-/// diameters (surface to surface).
-fn cage<const D: usize>(packing: &Packing<D>, k: usize, scale: f64) -> (Vec<Vector<D>>, Vec<f64>) {
-    let (mut rel, mut sigma) = (Vec::new(), Vec::new());
-    let xk = packing.positions[k];
-    for (j, (xj, dj)) in packing.positions.iter().zip(&packing.diameters).enumerate() {
-        if j == k {
-            continue;
-        }
-        let r = packing.sim_box.min_image(xk - xj);
-        let s = 0.5 * (packing.diameters[k] + dj);
-        if r.norm() - s < CAGE_RANGE * scale {
-            rel.push(r);
-            sigma.push(s);
+/// Joint Newton iterations are tried after a sweep whose largest move is
+/// below this fraction of the cage scale (the active sets are settled).
+const JOINT_START: f64 = 1e-4;
+
+/// Most joint Newton solves per placement.
+const JOINT_TRIES: u32 = 3;
+
+/// Candidates of the cages are gathered once, this many largest diameters
+/// beyond [`CAGE_RANGE`], and gathered again when rattlers have moved half
+/// of it.
+const CAGE_MARGIN: f64 = 1.0;
+
+/// The cages of the rattlers of one placement.
+struct Cages {
+    /// Per mover, the particles within `CAGE_RANGE + CAGE_MARGIN` (surface
+    /// to surface) when gathered, in index order.
+    candidates: Vec<Vec<usize>>,
+    /// Per mover, the rattlers among its candidates.
+    rattlers_near: Vec<Vec<usize>>,
+    movers: Vec<usize>,
+    rattler: Vec<bool>,
+    scale: f64,
+    /// Largest distance a mover has moved since the candidates were
+    /// gathered.
+    drift: Vec<f64>,
+}
+
+/// One cage: minimum-image separations `x_k - x_j`, contact distances and
+/// particle indices of the particles within [`CAGE_RANGE`].
+struct Cage<const D: usize> {
+    rel: Vec<Vector<D>>,
+    sigma: Vec<f64>,
+    ids: Vec<usize>,
+}
+
+impl Cages {
+    fn new<const D: usize>(
+        packing: &Packing<D>,
+        movers: &[usize],
+        rattler: &[bool],
+        scale: f64,
+    ) -> Self {
+        let mut cages = Self {
+            candidates: Vec::new(),
+            rattlers_near: Vec::new(),
+            movers: movers.to_vec(),
+            rattler: rattler.to_vec(),
+            scale,
+            drift: vec![0.0; movers.len()],
+        };
+        cages.gather(packing);
+        cages
+    }
+
+    fn gather<const D: usize>(&mut self, packing: &Packing<D>) {
+        let range = (CAGE_RANGE + CAGE_MARGIN) * self.scale;
+        self.candidates = self
+            .movers
+            .iter()
+            .map(|&k| {
+                let xk = packing.positions[k];
+                (0..packing.len())
+                    .filter(|&j| {
+                        j != k && {
+                            let r = packing.sim_box.min_image(xk - packing.positions[j]);
+                            let s = 0.5 * (packing.diameters[k] + packing.diameters[j]);
+                            r.norm() - s < range
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        self.rattlers_near = self
+            .candidates
+            .iter()
+            .map(|c| c.iter().copied().filter(|&j| self.rattler[j]).collect())
+            .collect();
+        self.drift.fill(0.0);
+    }
+
+    /// Records that mover `m` moved by `step`; gathers the candidates again
+    /// before two movers could have closed the margin between them.
+    fn moved(&mut self, m: usize, step: f64) {
+        self.drift[m] += step;
+        if self.drift[m] > 0.25 * CAGE_MARGIN * self.scale {
+            self.drift.fill(f64::INFINITY);
         }
     }
-    (rel, sigma)
+
+    /// The cage of mover `m` (every particle within [`CAGE_RANGE`] largest
+    /// diameters of it, surface to surface).
+    fn cage<const D: usize>(&mut self, packing: &Packing<D>, m: usize) -> Cage<D> {
+        if self.drift.iter().any(|d| d.is_infinite()) {
+            self.gather(packing);
+        }
+        let k = self.movers[m];
+        let xk = packing.positions[k];
+        let mut cage = Cage {
+            rel: Vec::new(),
+            sigma: Vec::new(),
+            ids: Vec::new(),
+        };
+        for &j in &self.candidates[m] {
+            let r = packing.sim_box.min_image(xk - packing.positions[j]);
+            let s = 0.5 * (packing.diameters[k] + packing.diameters[j]);
+            if r.norm() - s < CAGE_RANGE * self.scale {
+                cage.rel.push(r);
+                cage.sigma.push(s);
+                cage.ids.push(j);
+            }
+        }
+        cage
+    }
+}
+
+/// Newton's method on the equal-gap conditions of every rattler at once:
+/// unknowns `(x_k, t_k)` per rattler, equations `|x_k - x_j| - sigma_kj =
+/// t_k` for `j` in its active set, where `x_j` is itself unknown when `j` is
+/// a rattler. Returns the moves, or `None` when it does not converge to
+/// rounding within a small move (the sweeps then go on alone).
+fn joint_polish<const D: usize>(
+    packing: &Packing<D>,
+    movers: &[usize],
+    rattler: &[bool],
+    sets: &[&Vec<usize>],
+    scale: f64,
+) -> Option<Vec<Vector<D>>> {
+    if sets.iter().any(|set| set.len() != D + 1) {
+        return None;
+    }
+    // The rattlers whose sets hold a rattler, and those rattlers: the
+    // others are already where the sweeps put them.
+    let mut coupled = vec![false; packing.len()];
+    for (m, set) in sets.iter().enumerate() {
+        for &j in set.iter().filter(|&&j| rattler[j]) {
+            coupled[j] = true;
+            coupled[movers[m]] = true;
+        }
+    }
+    let all_movers = movers;
+    let chosen: Vec<usize> = (0..movers.len()).filter(|&m| coupled[movers[m]]).collect();
+    if chosen.is_empty() {
+        return None;
+    }
+    let movers: Vec<usize> = chosen.iter().map(|&m| all_movers[m]).collect();
+    let sets: Vec<&Vec<usize>> = chosen.iter().map(|&m| sets[m]).collect();
+    let rattler: Vec<bool> = (0..packing.len()).map(|j| coupled[j]).collect();
+    let mut local = vec![usize::MAX; packing.len()];
+    for (m, &k) in movers.iter().enumerate() {
+        local[k] = m;
+    }
+    let n = movers.len() * (D + 1);
+    let mut x: Vec<Vector<D>> = movers.iter().map(|&k| packing.positions[k]).collect();
+    let gap = |x: &[Vector<D>], m: usize, j: usize| {
+        let xj = if rattler[j] { x[local[j]] } else { packing.positions[j] };
+        let r = packing.sim_box.min_image(x[m] - xj);
+        (r, 0.5 * (packing.diameters[movers[m]] + packing.diameters[j]))
+    };
+    // The start: each rattler's smallest gap of its set.
+    let mut t: Vec<f64> = (0..movers.len())
+        .map(|m| {
+            sets[m].iter().fold(f64::INFINITY, |t, &j| {
+                let (r, s) = gap(&x, m, j);
+                t.min(r.norm() - s)
+            })
+        })
+        .collect();
+    let start = x.clone();
+    for _ in 0..40 {
+        let mut jac = nalgebra::DMatrix::<f64>::zeros(n, n);
+        let mut res = nalgebra::DVector::<f64>::zeros(n);
+        for m in 0..movers.len() {
+            for (e, &j) in sets[m].iter().enumerate() {
+                let row = m * (D + 1) + e;
+                let (r, s) = gap(&x, m, j);
+                let nr = r.norm();
+                for a in 0..D {
+                    jac[(row, m * (D + 1) + a)] += r[a] / nr;
+                    if rattler[j] {
+                        jac[(row, local[j] * (D + 1) + a)] -= r[a] / nr;
+                    }
+                }
+                jac[(row, m * (D + 1) + D)] = -1.0;
+                res[row] = nr - s - t[m];
+            }
+        }
+        let dx = jac.lu().solve(&(-res))?;
+        for m in 0..movers.len() {
+            for a in 0..D {
+                x[m][a] += dx[m * (D + 1) + a];
+            }
+            t[m] += dx[m * (D + 1) + D];
+        }
+        if !dx.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        // Positions are absolute here: their rounding is `eps |x|`.
+        let size = x.iter().fold(scale, |s, xm| s.max(xm.amax()));
+        if dx.amax() <= 4.0 * f64::EPSILON * size {
+            let mut moves = vec![Vector::<D>::zeros(); all_movers.len()];
+            for (i, &m) in chosen.iter().enumerate() {
+                moves[m] = x[i] - start[i];
+            }
+            return moves
+                .iter()
+                .all(|y| y.norm() <= 1e-3 * scale)
+                .then_some(moves);
+        }
+    }
+    None
 }
 
 /// Gaps and unit vectors at displacement `y`.
@@ -167,6 +415,17 @@ pub fn place_one<const D: usize>(
     sigma: &[f64],
     scale: f64,
 ) -> (Vector<D>, f64, bool) {
+    let (y, t, set) = place_one_with_set(rel, sigma, scale);
+    (y, t, set.is_some())
+}
+
+/// [`place_one`], with the `d + 1` gaps (indices into `rel`) the polish
+/// equated instead of whether it did.
+fn place_one_with_set<const D: usize>(
+    rel: &[Vector<D>],
+    sigma: &[f64],
+    scale: f64,
+) -> (Vector<D>, f64, Option<Vec<usize>>) {
     let mut y = Vector::<D>::zeros();
     // 1. Ascent.
     for _ in 0..ASCENT_STEPS {
@@ -223,20 +482,20 @@ pub fn place_one<const D: usize>(
         .take_while(|&j| g[j] <= m + POLISH_TOLERANCE * scale)
         .take(8)
         .collect();
-    let mut best: Option<(Vector<D>, f64)> = None;
+    let mut best: Option<(Vector<D>, f64, Vec<usize>)> = None;
     if near.len() > D {
         for subset in subsets(near.len(), D + 1) {
             let set: Vec<usize> = subset.iter().map(|&i| near[i]).collect();
             if let Some((yp, t)) = polish(rel, sigma, &set, y, m, scale)
-                && best.is_none_or(|(_, tb)| t > tb)
+                && best.as_ref().is_none_or(|(_, tb, _)| t > *tb)
             {
-                best = Some((yp, t));
+                best = Some((yp, t, set));
             }
         }
     }
     match best {
-        Some((yp, t)) => (yp, t, true),
-        None => (y, m, false),
+        Some((yp, t, set)) => (yp, t, Some(set)),
+        None => (y, m, None),
     }
 }
 
@@ -496,6 +755,70 @@ mod tests {
         let g = |j: usize| (p.positions[4] - p.positions[j]).norm() - 1.2;
         assert!((g(0) - g(1)).abs() < 1e-14 && (g(0) - g(2)).abs() < 1e-14);
         assert!(g(3) > g(0));
+    }
+
+    /// Two small disks in an oval ring of eight large ones, each caging
+    /// the other.
+    fn dimer_cage(left: Vector<2>, right: Vector<2>) -> Packing<2> {
+        let c = Vector::<2>::new(6.0, 6.0);
+        let mut positions: Vec<Vector<2>> = (0..8)
+            .map(|k| {
+                let th = f64::from(k) * std::f64::consts::PI / 4.0 + 0.1;
+                c + Vector::<2>::new(2.55 * th.cos(), 1.95 * th.sin())
+            })
+            .collect();
+        positions.push(c + Vector::<2>::new(-0.6, 0.0) + left);
+        positions.push(c + Vector::<2>::new(0.6, 0.0) + right);
+        Packing {
+            positions,
+            diameters: vec![1.4; 8].into_iter().chain([1.0, 1.0]).collect(),
+            sim_box: SimBox::new(20.0),
+        }
+    }
+
+    #[test]
+    fn two_rattlers_that_cage_each_other_reach_their_joint_centre_from_any_start() {
+        let rattler: Vec<bool> = (0..10).map(|k| k >= 8).collect();
+        let smallest = |p: &Packing<2>, k: usize, x: Vector<2>| {
+            (0..10)
+                .filter(|&j| j != k)
+                .map(|j| (x - p.positions[j]).norm() - 0.5 * (p.diameters[k] + p.diameters[j]))
+                .fold(f64::INFINITY, f64::min)
+        };
+        let mut ends = Vec::new();
+        for (l, r) in [
+            (Vector::<2>::zeros(), Vector::<2>::zeros()),
+            (Vector::<2>::new(0.1, 0.2), Vector::<2>::new(-0.05, -0.1)),
+            (Vector::<2>::new(-0.2, -0.1), Vector::<2>::new(0.15, 0.25)),
+        ] {
+            let mut p = dimer_cage(l, r);
+            let report = place_rattlers(&mut p, &rattler);
+            assert_eq!(report.unpolished, 0);
+            assert!(report.sweeps < 12, "{report:?}");
+            // Each rattler caps the other: the gap between them is each
+            // one's smallest gap.
+            let between = (p.positions[8] - p.positions[9]).norm() - 1.0;
+            for k in [8, 9] {
+                let t = smallest(&p, k, p.positions[k]);
+                assert!((between - t).abs() < 1e-13, "{between} vs {t}");
+                // Brute force: no point near it has a larger smallest gap,
+                // the other rattler held where it is.
+                for i in -20..=20 {
+                    for j in -20..=20 {
+                        let x = p.positions[k] + Vector::<2>::new(f64::from(i), f64::from(j)) * 2e-3;
+                        assert!(smallest(&p, k, x) <= t + 1e-12, "{k}: {i} {j}");
+                    }
+                }
+            }
+            // A fixed point: placing again moves nothing.
+            let again = place_rattlers(&mut p.clone(), &rattler);
+            assert!(again.max_move <= 16.0 * f64::EPSILON * 1.4, "{again:?}");
+            ends.push((p.positions[8], p.positions[9]));
+        }
+        // History independence to a few ulps of the positions.
+        for (a, b) in &ends {
+            assert!((a - ends[0].0).norm() < 1e-13 && (b - ends[0].1).norm() < 1e-13);
+        }
     }
 
     #[test]
