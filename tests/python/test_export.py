@@ -174,8 +174,9 @@ def test_lammps_data_reproduces_the_state_and_its_energy(run):
     assert np.array_equal(lmp["diameter"], diam)
     small = diam.min()
     assert list(lmp["type"]) == [2 if x > small else 1 for x in diam]
-    area = np.pi * diam**2 / 4 if dim == 2 else np.pi * diam**3 / 6
-    assert np.allclose(lmp["density"] * area, 1.0, rtol=1e-15)
+    # LAMMPS's read_data multiplies the density by the sphere's volume, in
+    # 2D too (test_lammps.py reads the masses back with LAMMPS).
+    assert np.allclose(lmp["density"] * np.pi * diam**3 / 6, 1.0, rtol=1e-15)
     # Unwrap: x = x_w + ix a + iy b + iz c, a = (L,0,0), b = (gamma_r L, L, 0).
     g = lmp["tilt"][0] / L
     ix, iy, iz = lmp["image"].T

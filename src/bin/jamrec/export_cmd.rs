@@ -309,8 +309,8 @@ fn extxyz_frame(o: &mut String, h: &msg::RunHeader, f: &Frame<'_>) -> anyhow::Re
 /// keeps LAMMPS's tilt limit), positions wrapped into the cell with image
 /// flags (`x = x_wrapped + ix a + iy b + iz c` gives back the recorded
 /// coordinate), type 1 small and 2 large, a density that makes every mass 1
-/// (per area in 2D, as LAMMPS reads it there), and a comment with the state's
-/// observables and the pair style that reproduces jamrec's potential.
+/// (LAMMPS reads it per sphere volume, in 2D too), and a comment with the
+/// state's observables and the pair style that reproduces jamrec's potential.
 fn lammps_data(o: &mut String, h: &msg::RunHeader, f: &Frame<'_>) -> anyhow::Result<()> {
     let s = f.state;
     let (d, n) = shape(s)?;
@@ -387,7 +387,12 @@ fn lammps_data(o: &mut String, h: &msg::RunHeader, f: &Frame<'_>) -> anyhow::Res
     }
     let _ = writeln!(
         o,
-        "# mass 1 per particle (density below), atom_style sphere, units lj"
+        "# atom_style sphere, units lj{}; mass 1 per particle (the density column times pi d^3 / 6, as read_data takes it in 2D too)",
+        if d == 2 {
+            ", dimension 2 (before read_data)"
+        } else {
+            ""
+        }
     );
     let _ = writeln!(o);
     let _ = writeln!(o, "Atoms # sphere");
@@ -403,11 +408,11 @@ fn lammps_data(o: &mut String, h: &msg::RunHeader, f: &Frame<'_>) -> anyhow::Res
         let wy = x(1) - iy * l;
         let wz = x(2) - iz * l;
         let dia = s.diameters[i];
-        let density = if d == 3 {
-            6.0 / (std::f64::consts::PI * dia.powi(3))
-        } else {
-            4.0 / (std::f64::consts::PI * dia * dia)
-        };
+        // LAMMPS's read_data sets the mass of a sphere-style atom to density
+        // times the volume of a sphere of that diameter, in 2D as in 3D
+        // (AtomVecSphere::data_atom_post; only `set density/disc` uses the
+        // area): mass 1 is density 6 / (pi d^3) in both.
+        let density = 6.0 / (std::f64::consts::PI * dia.powi(3));
         let _ = writeln!(
             o,
             "{} {} {} {} {} {} {} {} {} {}",
