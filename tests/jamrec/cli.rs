@@ -409,6 +409,8 @@ fn help_lists_the_subcommands_and_flags() {
         "--json",
         "--no-numeric",
         "--dgamma",
+        "--relax",
+        "units of its rounding floor",
     ] {
         assert!(
             moduli.stdout.contains(flag),
@@ -1478,6 +1480,206 @@ fn moduli_of_a_recorded_state_match_the_recorded_moduli() {
     assert_eq!(v["n_contacts"], recorded["n_contacts"]);
     assert_eq!(v["excess_contacts"], state["excess_contacts"]);
     assert_eq!(v["rattlers"], state["rattlers"]);
+}
+
+/// A recorded state as a JSON packing file, its positions moved by
+/// `displacement` in a fixed direction per particle (angle `i` times the
+/// golden angle in the x-y plane).
+fn packing_json(header: &Value, state: &Value, displacement: f64) -> String {
+    let d = state["dim"].as_u64().expect("dim") as usize;
+    let positions: Vec<Vec<f64>> = state["positions"]
+        .as_array()
+        .expect("positions")
+        .chunks(d)
+        .enumerate()
+        .map(|(i, x)| {
+            let angle = i as f64 * 2.399_963_229_728_653;
+            let u = [angle.cos(), angle.sin(), 0.0];
+            x.iter()
+                .enumerate()
+                .map(|(a, v)| v.as_f64().expect("number") + displacement * u[a])
+                .collect()
+        })
+        .collect();
+    serde_json::to_string(&serde_json::json!({
+        "dim": d,
+        "alpha": header["alpha"],
+        "box_length": state["box_len"],
+        "strain": state["strain"],
+        "diameters": state["diameters"],
+        "positions": positions,
+    }))
+    .expect("serialize")
+}
+
+/// `jamrec moduli --json --no-numeric FILE [--relax]`.
+fn moduli_json(dir: &Path, file: &str, relax: bool) -> Value {
+    let mut args = vec!["moduli", file, "--json", "--no-numeric"];
+    if relax {
+        args.push("--relax");
+    }
+    let r = jamrec(dir, &args);
+    assert_success(&r);
+    serde_json::from_str(&r.stdout).expect("JSON")
+}
+
+/// The force balance in floors (issue 22 item 3) on every result, and
+/// `--relax`. On an exported state the figure is the one the protocol
+/// recorded for it (the same positions, the same measure), within the 4
+/// floors it calls converged. Moved by 1e-6 (1e-3 to 1e-5 of the smallest
+/// overlap at these pressures) the state is far out of balance; `--relax`
+/// (Newton alone here) brings it back within 4 floors, to the same P, G
+/// and B. Both are balanced to their floor on the same network, so they
+/// differ by the residual displacement, at most |F| / lambda_min with
+/// |F| <= 4 floors of the mean contact force, each: P moves by at most 8
+/// floor ratios times the condition number lambda_max / lambda_min (both
+/// recorded), G and B, second derivatives through M^+, by at most that
+/// times the condition number again.
+#[test]
+fn moduli_force_balance_in_floors_and_relax() {
+    let dir = temp();
+    assert_success(&jamrec(
+        dir.path(),
+        &[
+            "run",
+            "--n",
+            "16",
+            "--p-min",
+            "1e-3",
+            "--p-max",
+            "1e-2",
+            "--per-decade",
+            "1",
+            "--no-brackets",
+            "--quiet",
+            "--no-timings",
+            "--jsonl",
+            "copy.jsonl",
+        ],
+    ));
+    let records = read_records(&dir.path().join("copy.jsonl"));
+    let header = &records[0]["message"];
+    let states = messages(&records, "/packing/state");
+    assert_eq!(states.len(), 2);
+    for state in states {
+        let k = state["state_index"].as_u64().unwrap_or(0).to_string();
+        let xyz = format!("s{k}.xyz");
+        assert_success(&jamrec(
+            dir.path(),
+            &[
+                "export",
+                &format!("runs/{RUN_ID}.mcap"),
+                "--state",
+                &k,
+                "--out",
+                &xyz,
+            ],
+        ));
+        let given = moduli_json(dir.path(), &xyz, false);
+        assert!(given["relax"].is_null());
+        let recorded = num(state, "max_force_ratio") / num(state, "force_floor_ratio");
+        let floors = num(&given, "force_balance_floors");
+        assert!(
+            close(floors, recorded, 1e-12) && floors <= 4.0,
+            "state {k}: {floors} floors, recorded {recorded}"
+        );
+        for key in ["max_force_ratio", "force_floor_ratio", "mean_contact_force"] {
+            assert!(close(num(&given, key), num(state, key), 1e-12), "{key}");
+        }
+        assert!(close(
+            num(&given, "max_force_ratio"),
+            floors * num(&given, "force_floor_ratio"),
+            1e-15
+        ));
+
+        fs::write(
+            dir.path().join("moved.json"),
+            packing_json(header, state, 1e-6),
+        )
+        .expect("write");
+        let moved = moduli_json(dir.path(), "moved.json", false);
+        let moved_floors = num(&moved, "force_balance_floors");
+        assert!(
+            moved_floors > 1e6,
+            "state {k}: moved, {moved_floors} floors"
+        );
+        let relaxed = moduli_json(dir.path(), "moved.json", true);
+        let r = &relaxed["relax"];
+        assert_eq!(r["method"], "newton", "{r}");
+        assert_eq!(r["newton"], "converged", "{r}");
+        assert!(r["newton_steps"].as_u64().expect("steps") >= 1, "{r}");
+        let back = num(r, "max_displacement");
+        // Back by the displacement, give or take the translation of the pinned
+        // particle's own (Newton keeps it fixed).
+        assert!(back > 0.5e-6 && back < 3e-6, "moved back by {back:e}");
+        let relaxed_floors = num(&relaxed, "force_balance_floors");
+        assert!(
+            relaxed_floors <= 4.0,
+            "state {k}: relaxed, {relaxed_floors} floors"
+        );
+        let kappa = num(state, "lambda_max") / num(state, "lambda_min");
+        let p_tol = 8.0 * num(state, "force_floor_ratio") * kappa;
+        for (key, tol) in [
+            ("pressure", p_tol),
+            ("g", p_tol * kappa),
+            ("bulk", p_tol * kappa),
+        ] {
+            let (a, b) = (num(&relaxed, key), num(&given, key));
+            assert!(
+                close(a, b, tol),
+                "state {k}: relaxed {key} {a:e} vs {b:e} (rel {:.1e} > {tol:.1e})",
+                (a - b).abs() / b.abs()
+            );
+        }
+        assert_eq!(relaxed["n_contacts"], given["n_contacts"]);
+        assert_eq!(relaxed["rattlers"], given["rattlers"]);
+    }
+
+    // The human report prints the figures, and what --relax did.
+    let r = jamrec(
+        dir.path(),
+        &["moduli", "moved.json", "--no-numeric", "--relax"],
+    );
+    assert_success(&r);
+    for needle in [
+        "relaxed (--relax)      newton: ",
+        "force balance (floors) ",
+        "max |F_i| / <|f_ij|>   ",
+    ] {
+        assert!(r.stdout.contains(needle), "{needle}\n{}", r.describe());
+    }
+}
+
+/// `--relax` on a packing that does not jam: one line, exit 2 (bad
+/// input), nothing on stdout. Without `--relax` the same packing is
+/// measured as given: no backbone, no force balance to judge.
+#[test]
+fn moduli_relax_of_a_packing_that_does_not_jam_exits_2() {
+    let dir = temp();
+    // The lowest recorded state of the fast run, dilated by 1 %: every
+    // overlap (about 1e-7) opens.
+    let text = fs::read_to_string(data("packing_d2_n16.json")).expect("read");
+    let mut v: Value = serde_json::from_str(&text).expect("JSON");
+    let s = 1.01;
+    v["box_length"] = serde_json::json!(num(&v, "box_length") * s);
+    for x in v["positions"].as_array_mut().expect("positions") {
+        for c in x.as_array_mut().expect("a position") {
+            *c = serde_json::json!(c.as_f64().expect("number") * s);
+        }
+    }
+    fs::write(dir.path().join("dilute.json"), v.to_string()).expect("write");
+    for extra in [&[][..], &["--json"][..]] {
+        let mut args = vec!["moduli", "dilute.json", "--relax"];
+        args.extend_from_slice(extra);
+        let r = jamrec(dir.path(), &args);
+        assert_input_error(&r, &["--relax: the packing does not jam", "P = 0"]);
+    }
+    let given = moduli_json(dir.path(), "dilute.json", false);
+    assert_eq!(given["pressure"], 0.0);
+    assert!(given["force_balance_floors"].is_null(), "{given}");
+    let r = jamrec(dir.path(), &["moduli", "dilute.json", "--no-numeric"]);
+    assert_success(&r);
+    assert!(r.stdout.contains("force balance (floors) (no backbone)"));
 }
 
 /// A reader that goes away (`jamrec moduli F --json | head -1`) must not

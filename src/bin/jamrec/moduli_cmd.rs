@@ -3,9 +3,9 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use jamrec::elastic::measure_packing;
+use jamrec::elastic::{NewtonParams, PackingReport, measure_packing, relax_packing};
 use jamrec::minimize::FireParams;
-use jamrec::packing_file;
+use jamrec::packing_file::{self, PackingFile};
 
 use crate::Failure;
 
@@ -32,6 +32,34 @@ pub struct ModuliArgs {
     /// Strain step of the numerical G [default: 1e-6, see the README]
     #[arg(long)]
     dgamma: Option<f64>,
+    /// Relax the packing to force balance on jamrec's potential before
+    /// measuring it, at fixed box: Newton's method at fixed contact network;
+    /// where it cannot finish, FIRE and Newton again (the protocol's
+    /// minimizers). Without it the packing is measured as given. Either way
+    /// the report gives its force balance: the largest net force on a
+    /// backbone particle over the mean contact force, and that ratio in
+    /// units of its rounding floor eps (L k_max + f_max) / <|f_ij|> (within 4
+    /// floors is what the protocol calls converged). A packing that does not
+    /// jam (relaxed to P = 0) is refused with one line, exit 2
+    #[arg(long)]
+    relax: bool,
+}
+
+/// The report of the file's packing, relaxed first with `relax`.
+fn measure<const D: usize>(
+    file: &PackingFile,
+    fire: &FireParams,
+    numeric: Option<f64>,
+    relax: bool,
+) -> Result<PackingReport, Failure> {
+    let mut packing = file.to_packing::<D>();
+    let relaxed = relax
+        .then(|| relax_packing(&mut packing, file.alpha, fire, &NewtonParams::default()))
+        .transpose()
+        .map_err(Failure::input)?;
+    let mut report = measure_packing::<D>(&packing, file.alpha, fire, numeric);
+    report.relax = relaxed;
+    Ok(report)
 }
 
 pub fn run(args: ModuliArgs) -> Result<(), Failure> {
@@ -45,8 +73,8 @@ pub fn run(args: ModuliArgs) -> Result<(), Failure> {
     let numeric = (!args.no_numeric).then_some(dgamma);
     let fire = FireParams::default();
     let report = match file.dim {
-        2 => measure_packing::<2>(&file.to_packing::<2>(), file.alpha, &fire, numeric),
-        _ => measure_packing::<3>(&file.to_packing::<3>(), file.alpha, &fire, numeric),
+        2 => measure::<2>(&file, &fire, numeric, args.relax)?,
+        _ => measure::<3>(&file, &fire, numeric, args.relax)?,
     };
     if args.json {
         let text = serde_json::to_string_pretty(&report).map_err(Failure::run)?;
@@ -62,6 +90,18 @@ pub fn run(args: ModuliArgs) -> Result<(), Failure> {
         report.n,
         file.alpha
     );
+    if let Some(r) = &report.relax {
+        let _ = writeln!(
+            o,
+            "relaxed (--relax)      {}: {} Newton steps ({}), {} FIRE iterations{}, largest move {:.3e}",
+            r.method,
+            r.newton_steps,
+            r.newton,
+            r.fire_iterations,
+            r.fire.map_or(String::new(), |s| format!(" ({s})")),
+            r.max_displacement
+        );
+    }
     let _ = writeln!(o, "phi                    {:.12}", report.phi);
     let _ = writeln!(o, "contacts (all)         {}", report.n_contacts_all);
     let _ = writeln!(o, "rattlers               {}", report.n_rattlers);
@@ -84,6 +124,19 @@ pub fn run(args: ModuliArgs) -> Result<(), Failure> {
         }
     }
     let _ = writeln!(o, "B                      {:.12e}", report.bulk);
+    match (
+        report.force_balance_floors,
+        report.max_force_ratio,
+        report.force_floor_ratio,
+    ) {
+        (Some(floors), Some(ratio), Some(floor)) => {
+            let _ = writeln!(o, "force balance (floors) {floors:.3}");
+            let _ = writeln!(o, "max |F_i| / <|f_ij|>   {ratio:.3e} (floor {floor:.3e})");
+        }
+        _ => {
+            let _ = writeln!(o, "force balance (floors) (no backbone)");
+        }
+    }
     let _ = writeln!(
         o,
         "solver                 {} {}",

@@ -15,6 +15,7 @@ mod hessian;
 pub mod newton;
 mod numeric;
 mod push;
+mod relax;
 mod report;
 mod soft;
 mod tangent;
@@ -33,6 +34,7 @@ pub use numeric::{numeric_bulk_modulus, numeric_shear_modulus};
 pub use push::{
     FOLD_ALIGNMENT_MIN, FoldPush, PUSH_OVERLAP_FRACTION, SADDLE_ITERATIONS, fold_push, saddle_push,
 };
+pub use relax::{RelaxError, RelaxReport, fire_status_name, newton_status_name, relax_packing};
 pub use report::{PackingReport, measure_packing};
 pub use soft::{
     NextEvent, SoftSpots, next_event, next_event_factored, soft_spots, soft_spots_factored,

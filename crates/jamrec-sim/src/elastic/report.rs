@@ -1,14 +1,17 @@
 //! Everything `jamrec moduli` reports for one packing: the observables of
 //! PHYSICS.md 2 and the moduli of PHYSICS.md 3.
 
-use super::{ModuliParams, SolverKind, analytic_moduli, numeric_shear_modulus};
+use super::{
+    ModuliParams, RelaxReport, SolverKind, analytic_moduli, force_balance, numeric_shear_modulus,
+};
 use crate::energy::{ForceField, Observables, PowerLaw};
 use crate::minimize::FireParams;
 use crate::space::{NeighborParams, Packing, Vector};
 
 /// Observables and moduli of one packing, as measured (the packing is not
-/// re-minimized: the moduli assume it is force balanced, which `mean_force`
-/// lets the reader check). Units of PHYSICS.md 1: energy in `eps`, stress,
+/// re-minimized: the moduli assume it is force balanced, which
+/// `force_balance_floors` lets the reader check; `jamrec moduli --relax`
+/// relaxes it first, [`super::relax_packing`]). Units of PHYSICS.md 1: energy in `eps`, stress,
 /// pressure and moduli in `eps / sigma_s^d`.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct PackingReport {
@@ -61,6 +64,24 @@ pub struct PackingReport {
     pub phi: f64,
     /// Indices of the rattlers, ascending.
     pub rattlers: Vec<usize>,
+    /// Force balance in units of its rounding floor: the largest net force
+    /// on a backbone particle (from its backbone contacts) over the mean
+    /// contact force, `max_force_ratio`, divided by that ratio's rounding
+    /// floor `force_floor_ratio` ([`super::ForceBalance`], the measure the
+    /// protocol records and calls converged within
+    /// `protocol::encode::CONVERGED_FLOOR_UNITS` = 4 floors). `None`
+    /// without a backbone (nothing to balance).
+    pub force_balance_floors: Option<f64>,
+    /// `max_i |F_i| / <|f_ij|>` over non-rattlers `i`, backbone contacts
+    /// `ij` (`None` without a backbone).
+    pub max_force_ratio: Option<f64>,
+    /// Its rounding floor `eps_mach (L k_max + f_max) / <|f_ij|>`.
+    pub force_floor_ratio: Option<f64>,
+    /// `<|f_ij|>` over the backbone contacts.
+    pub mean_contact_force: Option<f64>,
+    /// How `--relax` relaxed the packing before it was measured (`None`:
+    /// measured as given). Set by the caller ([`super::relax_packing`]).
+    pub relax: Option<RelaxReport>,
 }
 
 /// The name of a solver as reported.
@@ -97,6 +118,9 @@ pub fn measure_packing<const D: usize>(
     let moduli = analytic_moduli(&obs, packing.sim_box.volume(), &ModuliParams::default());
     let numeric = numeric_dgamma.map(|h| numeric_shear_modulus(packing, &mut field, fire, h));
     let rattlers: Vec<usize> = (0..packing.len()).filter(|&k| obs.rattler[k]).collect();
+    let balance = force_balance(packing, &obs);
+    let backbone = balance.mean_contact_force > 0.0;
+    let some = |v: f64| backbone.then_some(v);
     PackingReport {
         n: packing.len(),
         dim: D,
@@ -121,6 +145,11 @@ pub fn measure_packing<const D: usize>(
         solver_note: moduli.solver_note,
         phi: packing.phi(),
         rattlers,
+        force_balance_floors: some(balance.in_floor_units()),
+        max_force_ratio: some(balance.max_force_ratio),
+        force_floor_ratio: some(balance.floor_ratio),
+        mean_contact_force: some(balance.mean_contact_force),
+        relax: None,
     }
 }
 
