@@ -17,7 +17,10 @@ pub struct ModuliArgs {
     /// sigma_s units; or extended XYZ (.xyz, .extxyz: Lattice, pos, diameter
     /// or radius; the first frame) or a LAMMPS data file (.data, .lmp,
     /// .lammps: atom_style sphere, image flags unwrapped), as `jamrec
-    /// export` writes them
+    /// export`, ASE, OVITO and LAMMPS write them. The cell must be jamrec's
+    /// box to rounding (1e-13 L): a = (L, 0, 0), b = (gamma L, L, 0), c = (0,
+    /// 0, L), any tilt gamma (LAMMPS: xy, with xz = yz = 0); a rotated,
+    /// general triclinic or rectangular cell is refused
     packing: PathBuf,
     /// Exponent alpha of the pair potential [default: the file's; needed for
     /// an extxyz or LAMMPS file that does not say]
