@@ -1,7 +1,11 @@
 #!/usr/bin/env bash
 # The Python-side tests of the recordings (tests/python): MCAP files decoded
 # with the official `mcap` + `mcap-protobuf-support` readers, JSON Lines
-# copies compared bit for bit, Rerun files checked with the `rerun` CLI.
+# copies compared bit for bit, Rerun files checked with the `rerun` CLI, the
+# exports read by ASE and by LAMMPS's own Python module (the `lammps` wheel
+# with the `mpich` wheel's libmpi.so.12 in $venv/lib, which test_lammps.py
+# puts on LD_LIBRARY_PATH for its LAMMPS subprocess only; nothing here sets
+# it).
 #
 # Needs a built binary (cargo build --release); the venv is created and
 # filled on first use and reused afterwards (pip runs again only when
