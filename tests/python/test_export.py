@@ -3,7 +3,9 @@ Lines copy: every ladder state a frame, positions and diameters bit for bit,
 the cell the Lees-Edwards box, the rattler flags, the frame's info, the
 non-affine displacements, and forces whose balance matches the force ratio
 the protocol recorded (computed independently: the export recomputes the
-forces from the positions, the protocol measured them as it ran).
+forces from the positions, the protocol measured them as it ran). Then
+`jamrec moduli` on the exports and on extended XYZ files ASE writes with
+non-diagonal cells (test_lammps.py reads the LAMMPS export with LAMMPS).
 
 Run through scripts/python-tests.sh (venv, pinned versions, JAMREC_BIN).
 """
@@ -243,3 +245,83 @@ def test_jamrec_moduli_reads_its_exports_back(run):
     p = sh(JAMREC, "moduli", d / "noalpha.data", "--no-numeric", cwd=d, check=False)
     assert p.returncode == 2 and "--alpha" in p.stderr and len(p.stderr.strip().splitlines()) == 1
     sh(JAMREC, "moduli", d / "noalpha.data", "--no-numeric", "--alpha", "2", cwd=d)
+
+
+def test_cells_written_by_ase(run):
+    """Extended XYZ files written by ASE with a non-diagonal cell that is
+    jamrec's box (issue 22 item 3): a tilt of 1 L (the same lattice as no
+    tilt: the recorded packing itself), the same cell from ASE's lengths and
+    angles (entries a few ulps off), and an ASE round trip of `jamrec
+    export`'s file: `jamrec moduli` reads each as the packing it is. ASE
+    writes positions to 8 decimals, so the state is out of balance by that
+    rounding; `--relax` brings it back to the recorded P and G (within the
+    bound of the CLI test `moduli_force_balance_in_floors_and_relax`: the
+    residual displacement of two states balanced to their floor). Cells that
+    are not such a box (rectangular, rotated, tilted in xz, a 2D packing with
+    a 3D pbc) are refused with one line naming the cell, exit 2."""
+    d, states, moduli, _ = run
+    s = states[-1]
+    k = s.get("state_index", 0)
+    n, L = len(s["diameters"]), s["box_len"]
+    pos = np.array(s["positions"], dtype=float).reshape(n, 2)
+    diam = np.array(s["diameters"])
+
+    def write(name, cell, positions=None, pbc=(True, True, False)):
+        xyz = np.zeros((n, 3))
+        xyz[:, :2] = pos if positions is None else positions
+        a = ase.Atoms(symbols=["He" if x > diam.min() else "H" for x in diam], positions=xyz, cell=cell, pbc=pbc)
+        a.new_array("diameter", diam)
+        a.info["alpha"] = 2.0
+        ase.io.write(d / name, a, format="extxyz")
+        return d / name
+
+    def measure(path, *extra, check=True):
+        p = sh(JAMREC, "moduli", path, "--json", "--no-numeric", *extra, cwd=d, check=check)
+        return json.loads(p.stdout) if check else p
+
+    def as_json(name, path, strain):
+        """The positions ASE wrote, as read back, in a JSON packing file."""
+        a = ase.io.read(path)
+        (d / name).write_text(json.dumps({"dim": 2, "alpha": 2.0, "box_length": L, "strain": strain,
+                                          "diameters": diam.tolist(), "positions": a.positions[:, :2].tolist()}))
+        return d / name
+
+    keys = ("pressure", "g", "bulk")
+    tilted = write("tilted.xyz", [[L, 0, 0], [L, L, 0], [0, 0, 0]])
+    got = measure(tilted)
+    ref = measure(as_json("tilted.json", tilted, 0.0))
+    for key in keys:
+        assert got[key] == pytest.approx(ref[key], rel=1e-12), key
+    assert got["n_contacts"] == ref["n_contacts"] == s["n_contacts"]
+    # From lengths and angles, a tilt of -2 L: b = L sqrt(5) (cos g, sin g, 0),
+    # cos g = -2 / sqrt(5), a few ulps off.
+    cell = ase.cell.Cell.fromcellpar([L, L * np.sqrt(5), L, 90, 90, np.degrees(np.arccos(-2 / np.sqrt(5)))])
+    off = np.abs(cell.array - np.array([[L, 0, 0], [-2 * L, L, 0], [0, 0, L]])).max()
+    assert 0 < off < 1e-14 * L, off
+    got = measure(write("cellpar.xyz", cell))
+    for key in keys:
+        assert got[key] == pytest.approx(ref[key], rel=1e-12), key
+    # ASE's round trip of the export, then relaxed to the recorded state.
+    sh(JAMREC, "export", d / f"{RUN_ID}.mcap", "--state", k, "--out", d / "jam.xyz", "--force", cwd=d)
+    ase.io.write(d / "ase.xyz", ase.io.read(d / "jam.xyz"), format="extxyz")
+    rounded = measure(d / "ase.xyz")
+    assert rounded["force_balance_floors"] > 1e3
+    relaxed = measure(d / "ase.xyz", "--relax")
+    assert relaxed["force_balance_floors"] <= 4.0
+    kappa = s["lambda_max"] / s["lambda_min"]
+    tol = 8 * s["force_floor_ratio"] * kappa
+    assert relaxed["pressure"] == pytest.approx(s["pressure"], rel=tol)
+    assert relaxed["g"] == pytest.approx(moduli[k]["g"], rel=tol * kappa)
+    assert relaxed["bulk"] == pytest.approx(moduli[k]["bulk"], rel=tol * kappa)
+
+    rotated = ase.Atoms("H", cell=[[L, 0, 0], [0, L, 0], [0, 0, L]])
+    rotated.rotate(30, "z", rotate_cell=True)
+    for name, cell, pbc, why in [
+        ("rect.xyz", [[L, 0, 0], [0, 1.1 * L, 0], [0, 0, 0]], (True, True, False), "rectangular"),
+        ("rotated.xyz", rotated.cell.array, (True, True, False), "a is not along x"),
+        ("xz.xyz", [[L, 0, 0], [0, L, 0], [0.3 * L, 0, L]], (True, True, True), "c is tilted"),
+        ("slab.xyz", [[L, 0, 0], [0, L, 0], [0, 0, 10]], (True, True, True), 'pbc="T T F"'),
+    ]:
+        p = measure(write(name, cell, pbc=pbc), check=False)
+        assert p.returncode == 2 and p.stdout == "", (name, p.stderr)
+        assert len(p.stderr.strip().splitlines()) == 1 and "the cell a = (" in p.stderr and why in p.stderr, p.stderr
