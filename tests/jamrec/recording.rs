@@ -277,6 +277,23 @@ fn newton_protocol_resumes_from_every_state_to_the_same_messages() {
     resume_from_every_state(&newton_n32());
 }
 
+#[test]
+fn a_run_with_family_samples_resumes_from_every_state_to_the_same_messages() {
+    // Families are sampled when they close, from their opening end: a
+    // resumed run finds that end in the recording (issue 20 item 2).
+    let mut params = newton_n32();
+    params.protocol.family_samples = 2;
+    params.protocol.family_min_decades = 0.05;
+    let dir = jamrec::scratch::tempdir().expect("tempdir");
+    let (_, live) = record(dir.path(), &params);
+    let samples = live
+        .iter()
+        .filter(|m| matches!(m, Message::State(s) if s.phase == msg::Phase::Family as i32))
+        .count();
+    assert!(samples >= 4, "{samples} family samples");
+    resume_from_every_state(&params);
+}
+
 /// 2D N = 32, alpha 2, seed 1, Newton protocol, P from 1e-6 to 1e-3 at 2
 /// targets per decade, no timings.
 fn newton_n32() -> RunParams {

@@ -121,6 +121,17 @@ pub(crate) struct RunSettings {
     /// Large-to-small diameter ratio [default: 1.4]
     #[arg(long)]
     pub size_ratio: Option<f64>,
+    /// States sampled inside every family (between the two contact changes
+    /// that bound it), evenly spaced in ln phi, by Newton continuation on
+    /// its network, recorded in phase FAMILY with their moduli; a family
+    /// that ends at a fold is sampled up to its pressure maximum, plus one
+    /// state between the maximum and the fold. The replay fits every family
+    /// from its own states whatever the ladder [default: 0, none]
+    #[arg(long, value_name = "K")]
+    pub family_samples: Option<u32>,
+    /// Least range in P, in decades, of a family that is sampled [default: 0.1]
+    #[arg(long, value_name = "DECADES")]
+    pub family_min_decades: Option<f64>,
     /// No progress bar and no table
     #[arg(long, short)]
     #[serde(default)]
@@ -151,7 +162,8 @@ impl RunSettings {
         over!(flags, file;
             options: dim, n, alpha, seed, p_min, p_max, per_decade, zeta, numeric_dgamma,
                 jsonl, out, config, seed_pressure, bracket_width, protocol, newton_handoff,
-                dphi_initial, max_fire_iterations, size_ratio;
+                dphi_initial, max_fire_iterations, size_ratio, family_samples,
+                family_min_decades;
             switches: numeric_g, force, no_timings, no_brackets, secant, quiet, json)
     }
 
@@ -174,6 +186,8 @@ impl RunSettings {
             dphi_initial: self.dphi_initial,
             max_fire_iterations: self.max_fire_iterations,
             size_ratio: self.size_ratio,
+            family_samples: self.family_samples,
+            family_min_decades: self.family_min_decades,
         }
     }
 
@@ -193,7 +207,7 @@ impl RunSettings {
     /// outputs), as on the command line: `--resume-from` refuses them.
     #[must_use]
     pub fn physics_flags(&self) -> Vec<&'static str> {
-        let checks: [(&'static str, bool); 19] = [
+        let checks: [(&'static str, bool); 21] = [
             ("--dim", self.dim.is_some()),
             ("--n", self.n.is_some()),
             ("--alpha", self.alpha.is_some()),
@@ -213,6 +227,8 @@ impl RunSettings {
             ("--dphi-initial", self.dphi_initial.is_some()),
             ("--max-fire-iterations", self.max_fire_iterations.is_some()),
             ("--size-ratio", self.size_ratio.is_some()),
+            ("--family-samples", self.family_samples.is_some()),
+            ("--family-min-decades", self.family_min_decades.is_some()),
         ];
         checks
             .into_iter()
@@ -261,6 +277,8 @@ mod tests {
         dphi-initial = 0.02
         max-fire-iterations = 1000
         size-ratio = 1.2
+        family-samples = 3
+        family-min-decades = 0.2
         quiet = true
         json = true
     "#;
@@ -288,6 +306,8 @@ mod tests {
         assert_eq!(s.dphi_initial, Some(0.02));
         assert_eq!(s.max_fire_iterations, Some(1000));
         assert_eq!(s.size_ratio, Some(1.2));
+        assert_eq!(s.family_samples, Some(3));
+        assert_eq!(s.family_min_decades, Some(0.2));
         // Each key is a flag of the same name: the command line's args.
         let cmd = <RunSettings as clap::Args>::augment_args(clap::Command::new("run"));
         let flags: Vec<String> = cmd

@@ -10,7 +10,7 @@ pub use message::{Message, TOPICS};
 /// Major version of the recording format; readers refuse other majors.
 pub const FORMAT_MAJOR: u32 = 1;
 /// Minor version: fields added under new tags; older minors stay readable.
-pub const FORMAT_MINOR: u32 = 3;
+pub const FORMAT_MINOR: u32 = 4;
 
 /// The generated `jamrec.v1` package.
 #[allow(missing_docs, clippy::all)]

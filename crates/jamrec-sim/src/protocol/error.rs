@@ -159,6 +159,11 @@ pub enum InvalidParams {
         "secant is a variant of the reference protocol and cannot be combined with protocol newton (the Newton protocol steps by B)"
     )]
     SecantWithNewton,
+    /// Family samples asked of a run that does not walk its families.
+    #[error(
+        "family-samples needs the Newton protocol with brackets (the families are followed by continuation only there)"
+    )]
+    FamilySamplesNeedWalk,
     /// A FIRE setting is unusable.
     #[error(transparent)]
     Fire(#[from] FireParamsError),

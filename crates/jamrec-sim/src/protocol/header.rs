@@ -77,6 +77,8 @@ impl RunParams {
             }),
             newton_backtracks: self.newton.backtracks,
             newton_converged_floor_units: self.newton.converged_floor_units,
+            family_samples: p.family_samples,
+            family_min_decades: p.family_min_decades,
         }
     }
 }
@@ -121,6 +123,14 @@ pub fn params_from_header(h: &msg::RunHeader) -> Result<RunParams, ProtocolError
             h.newton_handoff
         } else {
             ProtocolParams::for_alpha(h.alpha).newton_handoff
+        },
+        // Format 1.4: older runs sampled no family, and their range reads
+        // as the default (unused without samples).
+        family_samples: h.family_samples,
+        family_min_decades: if h.format.as_ref().is_some_and(|f| f.minor >= 4) {
+            h.family_min_decades
+        } else {
+            ProtocolParams::for_alpha(h.alpha).family_min_decades
         },
     };
     // `jamrec study` ran `secant = true` as a Newton + secant hybrid before
@@ -222,6 +232,10 @@ mod tests {
                 secant_steps: true,
                 mode: ProtocolMode::Reference,
                 newton_handoff: 0.25,
+                // Samples need the Newton protocol: the round trip of a
+                // count is in `family_samples_survive_the_header`.
+                family_samples: 0,
+                family_min_decades: 0.3,
             },
             fire: FireParams {
                 dt_start: 0.04,
@@ -278,6 +292,26 @@ mod tests {
         let mut plain = RunParams::new(2, 32, 2.0, 1);
         plain.diameters = Some(plain.diameters());
         assert_eq!(params_from_header(&plain.header(5)).expect("read"), plain);
+    }
+
+    #[test]
+    fn family_samples_survive_the_header_and_older_formats_read_none() {
+        let mut p = RunParams::new(2, 32, 2.5, 3);
+        p.diameters = Some(p.diameters());
+        p.protocol.family_samples = 5;
+        p.protocol.family_min_decades = 0.25;
+        p.validate().expect("valid");
+        let h = p.header(5);
+        assert_eq!(params_from_header(&h).expect("read"), p);
+        let mut old = h.clone();
+        old.format = Some(msg::FormatVersion { major: 1, minor: 3 });
+        (old.family_samples, old.family_min_decades) = (0, 0.0);
+        let back = params_from_header(&old).expect("read");
+        let d = ProtocolParams::for_alpha(2.5);
+        assert_eq!(
+            (back.protocol.family_samples, back.protocol.family_min_decades),
+            (0, d.family_min_decades)
+        );
     }
 
     #[test]

@@ -92,6 +92,20 @@ pub struct ProtocolParams {
     /// state. Measured: a hand-off at 1e-3 stops FIRE in shallower minima
     /// (2D N = 32 seed 2 jams at phi 0.8222 instead of 0.8320).
     pub newton_handoff: f64,
+    /// States sampled inside every family long enough
+    /// ([`Self::family_min_decades`]), evenly spaced in ln phi between its
+    /// two ends, by Newton continuation on its network, and recorded in
+    /// phase FAMILY (PackingState + Moduli): the replay then fits every
+    /// family from its own states whatever the ladder's spacing (issue 20).
+    /// A family that ends at a fold is sampled up to its pressure maximum,
+    /// with one state more between the maximum and the fold. Default 0
+    /// (none). Only with the Newton protocol and brackets
+    /// ([`InvalidParams::FamilySamplesNeedWalk`]).
+    pub family_samples: u32,
+    /// Least range of a sampled family, in decades of P (from its lower end
+    /// to its upper end, or to its pressure maximum). Default 0.1 (a factor
+    /// 1.26: a shorter family constrains neither A nor B of the family law).
+    pub family_min_decades: f64,
 }
 
 impl ProtocolParams {
@@ -115,6 +129,8 @@ impl ProtocolParams {
             secant_steps: false,
             mode: ProtocolMode::Newton,
             newton_handoff: 0.0,
+            family_samples: 0,
+            family_min_decades: 0.1,
         }
     }
 
@@ -346,6 +362,23 @@ impl RunParams {
         }
         if p.secant_steps && p.mode == ProtocolMode::Newton {
             return Err(InvalidParams::SecantWithNewton);
+        }
+        if p.family_samples > 64 {
+            return Err(OutOfRange {
+                name: "family-samples",
+                value: f64::from(p.family_samples),
+                allowed: "at most 64",
+            });
+        }
+        if !(p.family_min_decades.is_finite() && p.family_min_decades >= 0.0) {
+            return Err(OutOfRange {
+                name: "family-min-decades",
+                value: p.family_min_decades,
+                allowed: "finite and >= 0",
+            });
+        }
+        if p.family_samples > 0 && !(p.mode == ProtocolMode::Newton && p.bracket_changes) {
+            return Err(InvalidParams::FamilySamplesNeedWalk);
         }
         Ok(self.fire.validate()?)
     }

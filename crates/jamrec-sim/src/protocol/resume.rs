@@ -40,6 +40,17 @@ pub struct ResumePoint<const D: usize> {
     /// The `(phi, P)` of the ladder state before `k` when no change lies
     /// between them (the same family: the walk's first step uses it).
     pub family_prev: Option<(f64, f64)>,
+    /// The opening end of the family `k` lies on (the last change's upper
+    /// end, or the first ladder state when no change came before; `None`
+    /// after a collapse), whose samples are recorded when it closes
+    /// ([`super::family`]).
+    pub family_start: Option<msg::PackingState>,
+}
+
+/// The minimizer status recorded as `code`, for a state the run itself
+/// wrote (a family's opening end): an unknown code reads as converged.
+pub(super) fn recorded_status(code: i32) -> MinimizerStatus {
+    status(code, 0).unwrap_or(MinimizerStatus::Converged)
 }
 
 /// The minimizer status recorded with state `k`; an unspecified or unknown
@@ -121,6 +132,8 @@ pub fn resume_point<const D: usize>(
     let mut n_changes = 0u64;
     let mut last_overshoot0: Option<(f64, f64)> = None;
     let mut states: Vec<&msg::PackingState> = Vec::new();
+    let mut family_start: Option<&msg::PackingState> = None;
+    let mut any_change = false;
     let count_moduli = |m: &msg::Moduli, c: &mut Counters| {
         // As `Context::moduli`: a state without a backbone is no fallback.
         if m.solver != msg::Solver::SparseCholesky as i32
@@ -186,6 +199,8 @@ pub fn resume_point<const D: usize>(
             }
             Message::Change(c) => {
                 n_changes += 1;
+                any_change = true;
+                family_start = c.upper.as_ref().filter(|u| u.pressure > 0.0);
                 for md in [&c.lower_moduli, &c.upper_moduli].into_iter().flatten() {
                     count_moduli(md, &mut counters);
                 }
@@ -233,8 +248,14 @@ pub fn resume_point<const D: usize>(
         }
         _ => None,
     };
+    // As the run keeps it: the first ladder state opens the first family
+    // when no change came before it.
+    if !any_change {
+        family_start = states.first().copied();
+    }
     Ok(ResumePoint {
         family_prev,
+        family_start: family_start.cloned(),
         prefix: messages[..end].to_vec(),
         k,
         state: LabeledState {

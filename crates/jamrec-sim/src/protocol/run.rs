@@ -323,6 +323,7 @@ fn ladder<const D: usize>(
             rows,
             n_changes,
             family_prev,
+            family_start,
             ..
         } = point;
         *out.0 = rows;
@@ -337,7 +338,7 @@ fn ladder<const D: usize>(
             slope,
             out,
             0.0,
-            family_prev,
+            (family_prev, family_start),
         );
     }
     let params = ctx.params;
@@ -423,7 +424,7 @@ fn ladder<const D: usize>(
         slope,
         out,
         first_dphi,
-        None,
+        (None, None),
     )
 }
 
@@ -468,7 +469,7 @@ fn ladder_from<const D: usize>(
     mut slope: Option<f64>,
     (rows, n_changes): Recorded<'_>,
     first_dphi: f64,
-    mut family_prev: Option<(f64, f64)>,
+    (mut family_prev, mut family_start): (Option<(f64, f64)>, Option<msg::PackingState>),
 ) -> Result<(), ProtocolError> {
     let p = &ctx.params.protocol;
     let walking = p.mode == ProtocolMode::Newton && p.bracket_changes;
@@ -591,6 +592,8 @@ fn ladder_from<const D: usize>(
         state.window_missed = window_missed;
         state.targets_skipped = skipped;
         skipped = 0;
+        // Kept for the families it opens or closes (only sampled ones).
+        let state_copy = (ctx.params.protocol.family_samples > 0).then(|| state.clone());
         ctx.emit(state)?;
         rows.push(StateRow {
             index: k,
@@ -631,6 +634,7 @@ fn ladder_from<const D: usize>(
         if walking {
             path.ladder_state_reached();
             changes_below = path.pending.len() as u64;
+            let sampling = ctx.params.protocol.family_samples > 0;
             for mut change in path.pending.drain(..) {
                 // A change below the first ladder state (from the switched
                 // state) keeps index 0 at both ends.
@@ -639,7 +643,29 @@ fn ladder_from<const D: usize>(
                 } else {
                     0
                 };
+                // The family this change closes, and the one it opens.
+                let closed = if sampling {
+                    let opened = change.upper.clone().filter(|u| u.pressure > 0.0);
+                    std::mem::replace(&mut family_start, opened).map(|s| {
+                        (s, change.lower.clone(), change.lower_pressure_max.clone())
+                    })
+                } else {
+                    None
+                };
                 ctx.emit(change)?;
+                if let Some((start, Some(lower), pmax)) = closed {
+                    super::family::sample_family(ctx, &start, &lower, pmax.as_ref(), k as u64)?;
+                }
+            }
+            if let Some(here_msg) = state_copy {
+                // The first ladder state opens the first family when no
+                // change came before it; the last closes the last family.
+                if k == start && start == 0 && family_start.is_none() && changes_below == 0 {
+                    family_start = Some(here_msg.clone());
+                }
+                if last && let Some(s) = family_start.take() {
+                    super::family::sample_family(ctx, &s, &here_msg, None, k as u64)?;
+                }
             }
         } else if p.bracket_changes {
             match &prev {

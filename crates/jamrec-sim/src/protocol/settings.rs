@@ -46,6 +46,10 @@ pub struct Settings {
     pub max_fire_iterations: Option<u64>,
     /// `size-ratio`: large-to-small diameter ratio.
     pub size_ratio: Option<f64>,
+    /// `family-samples`: states sampled inside every family.
+    pub family_samples: Option<u32>,
+    /// `family-min-decades`: least range in P of a sampled family.
+    pub family_min_decades: Option<f64>,
 }
 
 impl Settings {
@@ -96,6 +100,10 @@ impl Settings {
         set(&mut p.dphi_initial, self.dphi_initial);
         set(&mut p.numeric_dgamma, self.numeric_dgamma);
         set(&mut p.newton_handoff, self.newton_handoff);
+        set(&mut p.family_min_decades, self.family_min_decades);
+        if let Some(v) = self.family_samples {
+            p.family_samples = v;
+        }
         if let Some(v) = self.per_decade {
             p.per_decade = v;
         }
@@ -145,6 +153,9 @@ mod tests {
             dphi_initial: Some(0.02),
             max_fire_iterations: Some(1000),
             size_ratio: Some(1.2),
+            // Samples need the Newton protocol (tested below).
+            family_samples: None,
+            family_min_decades: Some(0.2),
         };
         let got = s.params(3, 64, 2.5, 7).expect("valid");
         let mut want = RunParams::new(3, 64, 2.5, 7);
@@ -162,6 +173,7 @@ mod tests {
             mode: ProtocolMode::Reference,
             newton_handoff: 0.5,
             dphi_initial: 0.02,
+            family_min_decades: 0.2,
             ..ProtocolParams::for_alpha(2.5)
         };
         want.fire.max_iterations = 1000;
@@ -200,6 +212,30 @@ mod tests {
                 ..Settings::default()
             };
             assert_eq!(s.params(2, 32, 2.0, 1).expect("valid").protocol.mode, mode);
+        }
+    }
+
+    #[test]
+    fn family_samples_reach_the_newton_protocol_and_are_refused_elsewhere() {
+        let s = Settings {
+            family_samples: Some(3),
+            ..Settings::default()
+        };
+        assert_eq!(s.params(2, 32, 2.0, 1).expect("valid").protocol.family_samples, 3);
+        for refused in [
+            Settings {
+                protocol: Some(ProtocolMode::Reference),
+                ..s.clone()
+            },
+            Settings {
+                no_brackets: true,
+                ..s.clone()
+            },
+        ] {
+            assert_eq!(
+                refused.params(2, 32, 2.0, 1),
+                Err(InvalidParams::FamilySamplesNeedWalk)
+            );
         }
     }
 

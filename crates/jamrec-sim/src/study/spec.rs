@@ -140,6 +140,8 @@ pub struct GroupSpec {
 /// | `numeric_g` | false | the numerical G at every state too |
 /// | `protocol` | `"newton"` | `"newton"` or `"reference"`, as `jamrec run --protocol` |
 /// | `secant` | false | regula falsi steps, a variant of the reference protocol: alone it selects `protocol = "reference"`; with `protocol = "newton"` the study is refused |
+/// | `family_samples` | 0 | states sampled inside every family, as `jamrec run --family-samples` |
+/// | `family_min_decades` | 0.1 | least range in P (decades) of a sampled family |
 /// | `[[group]]` | at least one | `dim`, `sizes`, `alphas`, `trajectories` ([`GroupSpec`]) |
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -170,6 +172,10 @@ pub struct StudySpec {
     /// default false; refused with `protocol = "newton"`).
     #[serde(default)]
     pub secant: bool,
+    /// States sampled inside every family (default 0).
+    pub family_samples: Option<u32>,
+    /// Least range in P of a sampled family, in decades (default 0.1).
+    pub family_min_decades: Option<f64>,
     /// The groups.
     pub group: Vec<GroupSpec>,
 }
@@ -301,6 +307,8 @@ impl StudySpec {
             numeric_g: self.numeric_g,
             secant: self.secant,
             protocol: self.protocol,
+            family_samples: self.family_samples,
+            family_min_decades: self.family_min_decades,
             ..Settings::default()
         }
     }

@@ -5,6 +5,7 @@
 
 mod common;
 mod derivatives;
+mod family_samples;
 mod fire_step;
 mod fold;
 mod moduli;
