@@ -27,6 +27,16 @@
 //! members, so never fitted. A member that repeats the one before it (the
 //! same P and phi: a jump that lands in a ladder target's window records its
 //! upper end and the ladder state as one state) is fitted once.
+//!
+//! # Weights and range
+//!
+//! Each residual is weighted by `1/P^e` ([`crate::fit::fit_family`]): a
+//! residual relative to the law's leading term `A P^e`, so every decade of
+//! pressure counts alike (ordinary least squares on `G` would let the few
+//! highest-pressure states decide for alpha > 2). A fit over fewer than
+//! [`MIN_FIT_DECADES`] decades of P is flagged `narrow_range`: its `A` and
+//! `B` are poorly determined and anti-correlated, and the class statistics
+//! leave it out (counting it).
 
 use crate::fit::{FamilyFit, fit_family, scales};
 use crate::{Family, Trajectory};
@@ -35,6 +45,35 @@ use crate::{Family, Trajectory};
 /// interpolates (no residual, no uncertainty), so it says nothing about the
 /// model.
 pub const MIN_FIT_STATES: usize = 3;
+
+/// Fewest decades of pressure, `log10(P_max / P_min)` over a family's
+/// fitted states, for its `A` and `B` to be well determined; fits over a
+/// narrower range are flagged ([`FittedFamily::narrow_range`]) and left out
+/// of the class statistics ([`crate::FamilyClassStats`]).
+///
+/// Why one decade. The fit is linear in `(A, B)` and weights each residual
+/// by `1/P^e`: it regresses `G/P^e` on `P^(1-e)`, so the relative error of
+/// `A` is the states' relative deviation from the law (noise, or the terms
+/// the law leaves out) times an amplification that depends only on where
+/// the states lie in `ln P`, not on `A`, `B` or `P_0`. Measured on
+/// synthetic families with 1 % noise on `A P^e` at the ladder's density (10
+/// states per decade plus the two change ends, at least 3), the range
+/// ending at `P_0 / 3`
+/// (`tests::the_spread_of_a_falls_with_the_pressure_range_covered`, 400
+/// families per cell): the rms relative error of the fitted `A` over the
+/// noise is
+///
+/// | decades covered | 0.1 | 0.3 | 0.5 | 1 | 2 | 3 |
+/// |---|---|---|---|---|---|---|
+/// | alpha = 2 | 6.5 | 2.0 | 1.0 | 0.52 | 0.27 | 0.22 |
+/// | alpha = 5/2 | 9.8 | 2.7 | 1.5 | 0.69 | 0.34 | 0.23 |
+/// | alpha = 3 | 12 | 3.6 | 2.1 | 0.87 | 0.37 | 0.24 |
+///
+/// At one decade the error of `A` is below the states' own deviation from
+/// the law for every studied alpha; at a tenth of a decade it is ten times
+/// larger, and `A` and `B` come out wild and anti-correlated (a short
+/// family fixes one combination of them, its `G` and slope there).
+pub const MIN_FIT_DECADES: f64 = 1.0;
 
 /// A family's fittable states as columns (finite `P > 0`, finite `G`,
 /// `G_a`, `G_n`), ladder states and change ends, in path order.
@@ -166,6 +205,12 @@ pub struct FittedFamily {
     /// Number of states fitted (ladder states and change ends with finite
     /// `P > 0` and moduli): `columns.len()`.
     pub fitted: usize,
+    /// Decades of pressure the fitted states cover,
+    /// `log10(P_max / P_min)` over `columns` (0 for fewer than 2).
+    pub fitted_decades: f64,
+    /// Fitted over fewer than [`MIN_FIT_DECADES`] decades: `A` and `B` are
+    /// poorly determined (flagged, left out of the class statistics).
+    pub narrow_range: bool,
     /// The states fitted (see the module).
     #[serde(skip)]
     pub columns: FamilyColumns,
@@ -197,6 +242,17 @@ impl FittedFamily {
         let g_affine = fit(&columns.g_affine);
         let g_nonaffine = fit(&columns.g_nonaffine);
         let sc = g.as_ref().and_then(|g| scales(g.a, g.b, alpha));
+        let (lo, hi) = columns
+            .pressure
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(lo, hi), &p| {
+                (lo.min(p), hi.max(p))
+            });
+        let fitted_decades = if columns.len() >= 2 {
+            (hi / lo).log10()
+        } else {
+            0.0
+        };
         let change = |k: Option<usize>| k.and_then(|k| t.changes.get(k));
         let first_state = f
             .states
@@ -219,6 +275,8 @@ impl FittedFamily {
             n_contacts: f.n_contacts,
             excess_contacts: f.excess_contacts,
             fitted: columns.len(),
+            fitted_decades,
+            narrow_range: fitted_decades < MIN_FIT_DECADES,
             columns,
             g,
             g_affine,
@@ -232,6 +290,12 @@ impl FittedFamily {
     #[must_use]
     pub fn is_isostatic(&self) -> bool {
         self.excess_contacts == 0
+    }
+
+    /// The fit of `G` when it covers at least [`MIN_FIT_DECADES`].
+    #[must_use]
+    pub fn well_ranged_fit(&self) -> Option<&FamilyFit> {
+        self.g.as_ref().filter(|_| !self.narrow_range)
     }
 }
 
@@ -316,6 +380,105 @@ mod tests {
         assert!((f.g0.expect("G_0") / g0 - 1.0).abs() < 1e-7);
         assert_eq!((f.states, f.first_state, f.columns.len()), (6, 0, 6));
         assert!(onset_family(std::slice::from_ref(&f)).is_some());
+    }
+
+    /// A standard normal deviate (Box-Muller).
+    fn normal(rng: &mut rand_chacha::ChaCha8Rng) -> f64 {
+        use rand::RngExt as _;
+        let u1: f64 = 1.0 - rng.random::<f64>();
+        let u2: f64 = rng.random::<f64>();
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+
+    /// `n` pressures log-spaced over `decades` ending at `top`, inclusive.
+    fn ladder(top: f64, decades: f64, n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|k| top * 10f64.powf(-decades * (1.0 - k as f64 / (n - 1) as f64)))
+            .collect()
+    }
+
+    /// Synthetic families with known `A`, `B` (one family per trajectory,
+    /// 1 % noise on the leading term `A P^e`, the scale the weights assume),
+    /// fitted the replay's way (`FittedFamily::of`): the fitted `A` and `B`
+    /// lie within the fit's own uncertainty of the truth as often as a
+    /// normal error would (about 95 % within 2 sigma, none beyond 4), and
+    /// the fitted range and its flag are those of the states.
+    #[test]
+    fn synthetic_families_give_back_their_a_and_b_within_the_fits_uncertainty() {
+        use rand::SeedableRng as _;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let (mut within2, mut total) = (0usize, 0usize);
+        for &(alpha, a, b) in &[(2.0, 0.08, 40.0), (2.5, 0.002, 40.0), (3.0, 0.01, 30.0)] {
+            let e = (alpha - 2.0) / (alpha - 1.0);
+            let p0 = f64::powf(a / b, alpha - 1.0);
+            for _ in 0..100 {
+                let ps = ladder(0.3 * p0, 2.5, 27);
+                let states: Vec<_> = ps
+                    .iter()
+                    .enumerate()
+                    .map(|(k, &p)| {
+                        let g = a * p.powf(e) * (1.0 + 0.01 * normal(&mut rng)) - b * p;
+                        state(k as u64, p, g, 2.0 * g, 0)
+                    })
+                    .collect();
+                let t = trajectory(alpha, states);
+                let fams = crate::families(&t);
+                let f = FittedFamily::of(&t, &fams[0]);
+                assert!((f.fitted_decades - 2.5).abs() < 1e-9 && !f.narrow_range);
+                let g = f.well_ranged_fit().expect("fitted");
+                for (x, truth, sigma) in [(g.a, a, g.sigma_a), (g.b, b, g.sigma_b)] {
+                    let pull = (x - truth) / sigma;
+                    assert!(pull.abs() < 4.0, "alpha {alpha}: {g:?}");
+                    within2 += usize::from(pull.abs() < 2.0);
+                    total += 1;
+                }
+            }
+        }
+        let share = within2 as f64 / total as f64;
+        assert!((0.92..=0.98).contains(&share), "{share} within 2 sigma");
+    }
+
+    /// The rule behind [`MIN_FIT_DECADES`]: the spread of the fitted `A`
+    /// (rms relative error over 400 noisy families, in units of the 1 %
+    /// noise on `A P^e`) against the decades the states cover, at the
+    /// ladder's density (10 per decade and the two change ends, at least
+    /// 3), the range ending at `P_0 / 3`. Prints the table of the
+    /// constant's docs.
+    #[test]
+    fn the_spread_of_a_falls_with_the_pressure_range_covered() {
+        use rand::SeedableRng as _;
+        let decades = [0.1, 0.3, 0.5, 1.0, 2.0, 3.0];
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for &(alpha, a, b) in &[(2.0, 0.08, 40.0), (2.5, 0.002, 40.0), (3.0, 0.01, 30.0)] {
+            let e = (alpha - 2.0) / (alpha - 1.0);
+            let p0 = f64::powf(a / b, alpha - 1.0);
+            let spread: Vec<f64> = decades
+                .iter()
+                .map(|&d| {
+                    let n = ((10.0 * d) as usize + 2).max(MIN_FIT_STATES);
+                    let ps = ladder(p0 / 3.0, d, n);
+                    let m = 400;
+                    let sq: f64 = (0..m)
+                        .map(|_| {
+                            let gs: Vec<f64> = ps
+                                .iter()
+                                .map(|&p| a * p.powf(e) * (1.0 + 0.01 * normal(&mut rng)) - b * p)
+                                .collect();
+                            let f = crate::fit::fit_family(&ps, &gs, alpha).expect("fit");
+                            (f.a / a - 1.0).powi(2)
+                        })
+                        .sum();
+                    (sq / f64::from(m)).sqrt() / 0.01
+                })
+                .collect();
+            eprintln!("alpha {alpha}: spread of A / noise at {decades:?} decades: {spread:.2?}");
+            // At MIN_FIT_DECADES the error of A is below the noise; at a
+            // tenth of it, several times the noise.
+            let at = |d: f64| spread[decades.iter().position(|&x| x == d).expect("d")];
+            assert!(at(MIN_FIT_DECADES) < 1.0, "alpha {alpha}: {spread:?}");
+            assert!(at(0.1) > 5.0, "alpha {alpha}: {spread:?}");
+            assert!(spread.windows(2).all(|w| w[1] < w[0]), "{spread:?}");
+        }
     }
 
     /// Two states are not fitted; a state with a NaN modulus is left out of

@@ -31,7 +31,9 @@ pub use changes::{
 pub use decompose::{Decomposed, decompose, fit_delta_g};
 pub use ensemble::{GridPoint, GroupKey, MeanSe, grid, mean_se, p_minus};
 pub use families::{Family, Member, families, member_point};
-pub use family_fit::{FamilyColumns, FittedFamily, MIN_FIT_STATES, fit_families, onset_family};
+pub use family_fit::{
+    FamilyColumns, FittedFamily, MIN_FIT_DECADES, MIN_FIT_STATES, fit_families, onset_family,
+};
 pub use group::{
     EnsembleAnalysis, GroupAnalysis, SizeScaling, analyze_ensemble, analyze_group, group_runs,
 };
