@@ -12,6 +12,7 @@
 use jamrec_msg::{msg, record};
 
 pub mod archive;
+pub mod bootstrap;
 mod changes;
 mod decompose;
 mod ensemble;
