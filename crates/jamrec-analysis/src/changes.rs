@@ -324,6 +324,10 @@ pub struct ClassifiedChange {
     /// family's pressure maximum and a fold (a marginal state, kept out of
     /// fits and means by the replay's statistics that say so).
     pub lower_past_pressure_max: bool,
+    /// The upper end's bulk modulus `B` is negative: the new family begins
+    /// just above a fold of its own, between that fold and its pressure
+    /// minimum (a marginal state, like a lower end past its maximum).
+    pub upper_before_pressure_min: bool,
     /// The fold test: `(phi* - phi) / phi` at the lower end, `phi*` where
     /// `lambda_min^2`, linear in phi near a fold, extrapolates to zero from
     /// the lower end and the recorded state at its family's pressure maximum
@@ -342,6 +346,28 @@ pub struct ClassifiedChange {
     pub bracket_step_cap: bool,
     /// `N_c - N_c^0` after the change.
     pub excess_after: i32,
+}
+
+impl ClassifiedChange {
+    /// A collapse: the upper end is unjammed (`P = 0`).
+    #[must_use]
+    pub fn is_collapse(&self) -> bool {
+        self.pressure_upper.is_nan() || self.pressure_upper <= 0.0
+    }
+
+    /// A re-jamming: the lower end is unjammed (`P = 0`), the upper end
+    /// the onset of a new family.
+    #[must_use]
+    pub fn is_rejamming(&self) -> bool {
+        self.pressure_lower.is_nan() || self.pressure_lower <= 0.0
+    }
+
+    /// A jump between two jammed states (neither a collapse nor a
+    /// re-jamming).
+    #[must_use]
+    pub fn is_jammed_jump(&self) -> bool {
+        self.kind == ChangeKind::Jump && !self.is_collapse() && !self.is_rejamming()
+    }
 }
 
 /// The two continuity statistics `(c_P, c_x)` of a bracket (module docs).
@@ -627,6 +653,7 @@ pub fn classify(c: &msg::ContactChange, header: &msg::RunHeader) -> ClassifiedCh
             p_lo
         },
         lower_past_pressure_max: past_max,
+        upper_before_pressure_min: before_max,
         fold_distance,
         lower_marginal: fold_distance <= 4.0 * phi_width.abs() + 16.0 * f64::EPSILON,
         cause: cause_name(c.cause),

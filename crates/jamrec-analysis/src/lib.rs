@@ -14,6 +14,7 @@ use jamrec_msg::{msg, record};
 pub mod archive;
 pub mod bootstrap;
 mod changes;
+pub mod classes;
 mod decompose;
 mod ensemble;
 mod families;
@@ -29,6 +30,7 @@ pub use changes::{
     POINT_SLOPE_MIN, POSITION_CONTINUITY_MAX, PRESSURE_CONTINUITY_MAX, ProtocolLabel,
     RESOLVED_PHI_WIDTH, VELOCITY_MAX, changes, classify, continuity,
 };
+pub use classes::{FamilyClass, FamilyClassStats};
 pub use decompose::{Decomposed, decompose, fit_delta_g};
 pub use ensemble::{GridPoint, GroupKey, MeanSe, grid, mean_se, p_minus};
 pub use families::{Family, Member, families, member_point};
@@ -36,7 +38,9 @@ pub use family_fit::{
     FamilyColumns, FittedFamily, MIN_FIT_DECADES, MIN_FIT_STATES, fit_families, onset_family,
 };
 pub use group::{
-    EnsembleAnalysis, GroupAnalysis, SizeScaling, analyze_ensemble, analyze_group, group_runs,
+    EnsembleAnalysis, GroupAnalysis, GroupStatistic, ScalingIntervals, SizeScaling,
+    analyze_ensemble, analyze_ensemble_with, analyze_group, analyze_group_with, by_size,
+    group_runs, group_values, pnorm_of, pnorm_of_grid, scaling_intervals,
 };
 pub use trajectory::{End, StatePoint, Trajectory};
 

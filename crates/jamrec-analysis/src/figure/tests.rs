@@ -103,6 +103,7 @@ fn run(a: f64, n_iso: usize, n_extra: usize) -> RunAnalysis {
             delta_g_fit_sides: 0,
             pressure_before: ps[n_iso - 1] * 1.5,
             lower_past_pressure_max: false,
+            upper_before_pressure_min: false,
             cause: "continuous",
             fold_distance: f64::NAN,
             lower_marginal: false,
