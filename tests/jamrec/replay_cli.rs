@@ -305,3 +305,219 @@ fn bad_inputs_exit_2_with_one_line() {
         );
     }
 }
+
+/// `jamreplay claims` on a small mixed ensemble (2D N = 16 and 32 at
+/// alpha 2, N = 16 at alpha 5/2, the latter the twins of three alpha 2
+/// runs): the JSON rows have their fields, every verdict follows the stated
+/// rule from the row's own numbers, the chance line is 5 % of the judged
+/// interval rows, and two universal rows count what the recordings say
+/// when read without the analysis (the first ladder state's recorded
+/// `N_c - N_c^0`; the ladder states' recorded B). The table and
+/// `report.md` carry the claims too.
+#[test]
+fn claims_rows_follow_their_rule_and_count_what_the_recordings_hold() {
+    use jamrec::msg;
+    use jamrec::record::{Message, read_recording};
+
+    let dir = jamrec::scratch::tempdir().expect("tempdir");
+    let d = dir.path();
+    for s in ["1", "2", "3", "4"] {
+        record(d, "16", s, "2");
+    }
+    for s in ["1", "2"] {
+        record(d, "32", s, "2");
+        record(d, "16", s, "2.5");
+    }
+    let o = run(JAMREPLAY, d, &["claims", "runs", "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let t: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert_eq!(t["trajectories"], 8);
+    let rows = t["rows"].as_array().expect("rows");
+    assert!(rows.len() > 40, "{}", rows.len());
+    let bound = |v: &serde_json::Value, inf: f64| v.as_f64().unwrap_or(inf);
+    let mut judged = 0;
+    let mut ids = std::collections::BTreeSet::new();
+    for r in rows {
+        let id = r["id"].as_str().expect("id");
+        assert!(ids.insert(id.to_string()), "{id} twice");
+        for key in [
+            "claim",
+            "statement",
+            "paper",
+            "kind",
+            "verdict",
+            "reason",
+            "groups",
+        ] {
+            assert!(!r[key].is_null(), "{id}: {key}");
+        }
+        for g in r["groups"].as_array().expect("groups") {
+            for key in ["dim", "n", "alpha", "trajectories", "used"] {
+                assert!(g[key].is_number(), "{id}: groups.{key}");
+            }
+        }
+        let verdict = r["verdict"].as_str().expect("verdict");
+        match r["kind"].as_str().expect("kind") {
+            "interval" => {
+                let rule = match r["interval"].as_object() {
+                    None => "not enough data",
+                    Some(iv) => {
+                        let (lo, hi) = (
+                            iv["lo"].as_f64().expect("lo"),
+                            iv["hi"].as_f64().expect("hi"),
+                        );
+                        assert!(lo <= hi, "{id}");
+                        let precision = r["precision"].as_f64().expect("precision");
+                        let (plo, phi) = (
+                            bound(&r["paper_lo"], f64::NEG_INFINITY),
+                            bound(&r["paper_hi"], f64::INFINITY),
+                        );
+                        if 0.5 * (hi - lo) > precision {
+                            "not enough data"
+                        } else if lo <= phi && hi >= plo {
+                            "consistent"
+                        } else {
+                            "inconsistent"
+                        }
+                    }
+                };
+                // Missing sizes or too few cases can only add "not enough
+                // data"; a judged row follows the rule exactly.
+                if verdict == "not enough data" {
+                    assert!(
+                        rule == verdict
+                            || r["reason"].as_str().is_some_and(|s| s.contains("needs")
+                                || s.contains("cases")
+                                || s.contains("trajectories")
+                                || s.contains("recordings")),
+                        "{id}: {r}"
+                    );
+                } else {
+                    assert_eq!(verdict, rule, "{id}: {r}");
+                    judged += 1;
+                }
+            }
+            "universal" => {
+                let (cases, bad) = (
+                    r["cases"].as_u64().expect("cases"),
+                    r["counterexamples"].as_u64().expect("counterexamples"),
+                );
+                let rule = match (cases, bad) {
+                    (0, _) => "not enough data",
+                    (_, 0) => "consistent",
+                    _ => "inconsistent",
+                };
+                assert_eq!(verdict, rule, "{id}");
+            }
+            "not_measurable" => {
+                assert_eq!(verdict, "not measurable", "{id}");
+                assert!(
+                    r["reason"]
+                        .as_str()
+                        .expect("reason")
+                        .contains("not measurable"),
+                    "{id}"
+                );
+            }
+            other => panic!("{id}: kind {other}"),
+        }
+    }
+    assert_eq!(t["judged_intervals"], judged);
+    let chance = t["expected_by_chance"].as_f64().expect("chance");
+    assert!((chance - 0.05 * f64::from(judged)).abs() < 1e-12);
+    // The rows the issue asks for are there, for both alphas.
+    for id in [
+        "onset-isostatic/d2/a2",
+        "low-p-exponent/d2/a2.5",
+        "a-vs-n/d2/a2",
+        "b-vs-n/d2/a2.5",
+        "p0-vs-n/d2/a2",
+        "g0-vs-n/d2/a2.5",
+        "master-curve/d2/a2",
+        "first-change-point/d2/a2.5",
+        "second-isostatic/d2/a2",
+        "point-delta-g/d2/a2.5",
+        "bulk-positive/d2/a2",
+        "f-peak/d2/a2",
+        "pnorm-low/d2/a2",
+        "g-f-share/d2/a2",
+        "twins-p0/d2/a2.5",
+    ] {
+        assert!(ids.contains(id), "{id} missing");
+    }
+    let row = |id: &str| rows.iter().find(|r| r["id"] == id).expect("row");
+    // N = 16 and 32 at alpha 2: a size-scaling row rests on both.
+    let sizes: Vec<u64> = row("a-vs-n/d2/a2")["groups"]
+        .as_array()
+        .expect("groups")
+        .iter()
+        .map(|g| g["n"].as_u64().expect("n"))
+        .collect();
+    assert_eq!(sizes, vec![16, 32]);
+
+    // Independently, from the messages: the first ladder state's recorded
+    // N_c - N_c^0, and every ladder state's recorded B (usable moduli).
+    let mut onset = std::collections::BTreeMap::<i64, (u64, u64)>::new();
+    let mut bulk = std::collections::BTreeMap::<i64, (u64, u64)>::new();
+    for e in std::fs::read_dir(d.join("runs")).expect("runs") {
+        let rec = read_recording(&e.expect("entry").path()).expect("read");
+        let mut alpha_milli = 0;
+        let mut first = None;
+        let mut pressure = std::collections::HashMap::new();
+        for m in &rec.messages {
+            match m {
+                Message::Header(h) => alpha_milli = (h.alpha * 1000.0).round() as i64,
+                Message::State(s) if s.phase == msg::Phase::Ladder as i32 => {
+                    if first.is_none() && s.pressure > 0.0 {
+                        first = Some(s.excess_contacts);
+                    }
+                    pressure.insert(s.state_index, s.pressure);
+                }
+                Message::Moduli(m) if m.phase == msg::Phase::Ladder as i32 => {
+                    let usable = m.solver != msg::Solver::DenseEigen as i32
+                        && m.solver != msg::Solver::SparseLu as i32;
+                    if usable
+                        && m.bulk.is_finite()
+                        && pressure.get(&m.state_index).is_some_and(|p| *p > 0.0)
+                    {
+                        let b = bulk.entry(alpha_milli).or_default();
+                        b.0 += 1;
+                        b.1 += u64::from(m.bulk <= 0.0);
+                    }
+                }
+                _ => {}
+            }
+        }
+        let o = onset.entry(alpha_milli).or_default();
+        o.0 += 1;
+        o.1 += u64::from(first.expect("a jammed ladder state") != 0);
+    }
+    for (alpha, name) in [(2000, "a2"), (2500, "a2.5")] {
+        let r = row(&format!("onset-isostatic/d2/{name}"));
+        assert_eq!(
+            (r["cases"].as_u64(), r["counterexamples"].as_u64()),
+            (Some(onset[&alpha].0), Some(onset[&alpha].1)),
+            "{r}"
+        );
+        let r = row(&format!("bulk-positive/d2/{name}"));
+        assert_eq!(
+            (r["cases"].as_u64(), r["counterexamples"].as_u64()),
+            (Some(bulk[&alpha].0), Some(bulk[&alpha].1)),
+            "{r}"
+        );
+    }
+
+    // The table: a line per row and the chance line; report.md's section.
+    let text = run(JAMREPLAY, d, &["claims", "runs"]);
+    let text = String::from_utf8_lossy(&text.stdout);
+    assert!(
+        text.contains("onset-isostatic/d2/a2")
+            && text.contains("expected to miss the paper's value by chance"),
+        "{text}"
+    );
+    let o = run(JAMREPLAY, d, &["report", "runs", "--out", "report"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = std::fs::read_to_string(d.join("report/report.md")).expect("report.md");
+    assert!(md.contains("## Claims") && md.contains("bulk-positive/d2/a2.5"));
+    assert!(d.join("report/tables/claims.json").exists());
+}

@@ -114,7 +114,7 @@ def test_report_writes_its_figures_tables_and_index(ensemble, tmp_path):
     out = tmp_path / "report"
     subprocess.run([JAMREPLAY, "report", str(root / "runs"), "--out", str(out)], check=True, capture_output=True)
     md = (out / "report.md").read_text()
-    for name in ["families", "changes", "decompose", "fit", "ensemble"]:
+    for name in ["families", "changes", "decompose", "fit", "ensemble", "claims"]:
         assert (out / "tables" / f"{name}.json").stat().st_size > 0
     pngs = sorted((out / "figures").glob("*.png"))
     assert len(pngs) >= 5, pngs

@@ -14,6 +14,7 @@ use jamrec_msg::{msg, record};
 pub mod archive;
 pub mod bootstrap;
 mod changes;
+pub mod claims;
 pub mod classes;
 mod decompose;
 mod ensemble;

@@ -65,9 +65,47 @@ enum Command {
     /// G = G_f + G_r on every accepted state
     Decompose(Table),
     /// Per family: G = A P^e - B P (and G_a, G_n), P_0, G_0
+    ///
+    /// Linear least squares over the family's states (ladder states and
+    /// change ends on the B > 0 side), each residual weighted by 1/P^e: a
+    /// residual relative to the leading term A P^e, so every decade of P
+    /// counts alike. `fitted_decades` is the range of P the fit covers; a
+    /// fit over less than one decade (MIN_FIT_DECADES) is flagged
+    /// `narrow_range`: its A and B are poorly determined (at a tenth of a
+    /// decade the error of A is about ten times the states' deviation from
+    /// the law), and the class statistics of `ensemble` and `claims` leave
+    /// it out.
     Fit(Table),
     /// Ensemble means on the target grid, F(P), P_-, the p-norm fit of <G>
+    ///
+    /// Also per group the isostatic families in three classes (onset,
+    /// re-jamming after a collapse, second family after a jump) with the
+    /// means, medians and geometric means of A, B, P_0, G_0 over fits
+    /// covering a decade, the master curve's rms, and per (d, alpha) the
+    /// size-scaling exponents; every one with a 95 % percentile bootstrap
+    /// interval resampling trajectories (within each N for exponents; 2000
+    /// resamples, seed 20).
     Ensemble(Table),
+    /// The paper's quantitative claims (CLAIMS.md) against the recordings
+    ///
+    /// One row per claim and (d, alpha): the paper's statement and value
+    /// (with the row's tolerance where the paper writes "about"), the
+    /// measured value, its 95 % bootstrap interval (trajectories resampled
+    /// within each N; 2000 resamples, seed 20), the sizes and trajectory
+    /// counts it rests on, and a verdict. "consistent": the interval's
+    /// half-width is at most the row's precision (0.15 on an exponent, 5
+    /// points on a percentage, ...) and it meets the paper's value;
+    /// "inconsistent": as narrow, and it misses it; "not enough data":
+    /// wider, or the sizes or alphas the row needs are absent. Universal
+    /// claims ("every onset packing is isostatic", "B > 0 on every ladder
+    /// state") count their counterexamples. Rows the recordings cannot
+    /// measure say what is missing. The table ends with how many judged
+    /// rows are expected to miss by chance (5 % of them). A row pools the
+    /// sizes N of its (d, alpha) (each N keeps its count in every
+    /// replicate) and needs at least 20 cases; an exponent needs 5 at each
+    /// size; rows that refit <G> in every replicate (p-norm, F(P)) use 400
+    /// resamples.
+    Claims(Table),
     /// Write the dataset: Parquet (zstd) or Arrow IPC tables, Hive partitions dim=/n=/alpha_milli=
     Archive(archive_cmd::ArchiveArgs),
     /// Write every figure the runs support (PNG + SVG), the tables and report.md
@@ -123,6 +161,7 @@ fn run(cli: &Cli) -> Result<ExitCode, Failure> {
         Command::Decompose(c) => (c, report::TableKind::Decompose),
         Command::Fit(c) => (c, report::TableKind::Fit),
         Command::Ensemble(c) => (c, report::TableKind::Ensemble),
+        Command::Claims(c) => (c, report::TableKind::Claims),
     };
     let common = &table.common;
     let runs =

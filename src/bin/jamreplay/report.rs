@@ -3,6 +3,8 @@
 use std::fmt::Write;
 
 use anyhow::Context as _;
+use jamrec::analysis::bootstrap::{BootstrapSettings, Interval};
+use jamrec::analysis::claims::{ClaimsTable, RowKind, claims};
 use jamrec::analysis::{
     ChangeKind, ClassifiedChange, Decomposed, EnsembleAnalysis, Family, FittedFamily, RunAnalysis,
     Trajectory, analyze_ensemble,
@@ -19,6 +21,14 @@ pub enum TableKind {
     Decompose,
     Fit,
     Ensemble,
+    Claims,
+}
+
+/// A result over all runs at once (the ensemble, the claims).
+#[derive(Clone, Copy)]
+enum Whole<'a> {
+    Ensemble(&'a EnsembleAnalysis),
+    Claims(&'a ClaimsTable),
 }
 
 /// What every command's JSON says of a run, beside the command's own fields.
@@ -166,8 +176,41 @@ fn run_label(r: &Loaded) -> String {
 /// runs array (`ensemble`: a `skipped` array beside `groups`), in tables as
 /// a `skipped` line each after a `damaged` line for each damaged run used.
 pub fn render(which: TableKind, inputs: &Inputs, as_json: bool) -> anyhow::Result<String> {
-    let ensemble = (which == TableKind::Ensemble).then(|| ensemble_of(inputs));
-    render_with(which, inputs, ensemble.as_ref(), as_json)
+    let ensemble =
+        matches!(which, TableKind::Ensemble | TableKind::Claims).then(|| ensemble_of(inputs));
+    let claims = (which == TableKind::Claims)
+        .then(|| ensemble.as_ref().map(|e| claims_of(inputs, e)))
+        .flatten();
+    let whole = match (&claims, &ensemble) {
+        (Some(c), _) => Some(Whole::Claims(c)),
+        (_, Some(e)) => Some(Whole::Ensemble(e)),
+        _ => None,
+    };
+    render_with(which, inputs, whole, as_json)
+}
+
+/// The claims table of the runs read, with their ensemble analysis.
+fn claims_of(inputs: &Inputs, ensemble: &EnsembleAnalysis) -> ClaimsTable {
+    claims(
+        inputs.runs.iter().map(|r| &r.analysis),
+        ensemble,
+        &BootstrapSettings::default(),
+    )
+}
+
+/// Run ids that more than one recording carries (the same seed, N and
+/// alpha read twice: copies, or runs of two code versions), with their
+/// counts.
+fn duplicate_run_ids(inputs: &Inputs) -> Vec<(String, usize)> {
+    let mut ids: std::collections::BTreeMap<&str, usize> = std::collections::BTreeMap::new();
+    for r in &inputs.runs {
+        *ids.entry(r.analysis.trajectory.header.run_id.as_str())
+            .or_default() += 1;
+    }
+    ids.into_iter()
+        .filter(|(_, n)| *n > 1)
+        .map(|(id, n)| (id.to_string(), n))
+        .collect()
 }
 
 /// The ensemble analysis of the runs read.
@@ -175,17 +218,31 @@ fn ensemble_of(inputs: &Inputs) -> EnsembleAnalysis {
     analyze_ensemble(inputs.runs.iter().map(|r| &r.analysis))
 }
 
-/// [`render`] with the ensemble analysis (`Some` for [`TableKind::Ensemble`]).
+/// [`render`] with the ensemble analysis or the claims (`Some` for
+/// [`TableKind::Ensemble`] and [`TableKind::Claims`]).
 fn render_with(
     which: TableKind,
     inputs: &Inputs,
-    ensemble: Option<&EnsembleAnalysis>,
+    whole: Option<Whole<'_>>,
     as_json: bool,
 ) -> anyhow::Result<String> {
     let runs = &inputs.runs;
     if as_json {
-        let mut value = match ensemble {
-            Some(e) => to_value(e)?,
+        let mut value = match whole {
+            Some(Whole::Ensemble(e)) => to_value(e)?,
+            Some(Whole::Claims(c)) => {
+                let mut v = to_value(c)?;
+                if let Value::Object(o) = &mut v {
+                    o.insert(
+                        "duplicate_run_ids".into(),
+                        duplicate_run_ids(inputs)
+                            .into_iter()
+                            .map(|(id, n)| json!({"run_id": id, "recordings": n}))
+                            .collect(),
+                    );
+                }
+                v
+            }
             None => Value::Array(
                 runs.iter()
                     .map(|r| run_json(which, r))
@@ -195,8 +252,9 @@ fn render_with(
         list_skipped(&mut value, &inputs.skipped);
         return Ok(pretty_json(&value)? + "\n");
     }
-    let mut text = match ensemble {
-        Some(e) => ensemble_table(e),
+    let mut text = match whole {
+        Some(Whole::Ensemble(e)) => ensemble_table(e),
+        Some(Whole::Claims(c)) => claims_table(c, &duplicate_run_ids(inputs)),
         None => table(which, runs),
     };
     for r in runs.iter().filter(|r| r.damaged) {
@@ -244,7 +302,9 @@ fn run_json(which: TableKind, r: &Loaded) -> anyhow::Result<Value> {
                 },
             ))
         }
-        TableKind::Ensemble => unreachable!("the ensemble is one value, not one per run"),
+        TableKind::Ensemble | TableKind::Claims => {
+            unreachable!("the ensemble and the claims are one value, not one per run")
+        }
     }
 }
 
@@ -488,7 +548,9 @@ fn table(which: TableKind, runs: &[Loaded]) -> String {
                 }
             }
         }
-        TableKind::Ensemble => unreachable!("formatted by ensemble_table"),
+        TableKind::Ensemble | TableKind::Claims => {
+            unreachable!("formatted by ensemble_table and claims_table")
+        }
     }
     o
 }
@@ -560,6 +622,180 @@ fn ensemble_table(e: &EnsembleAnalysis) -> String {
                 let _ = writeln!(o, "p-norm fit of <G>: not enough positive points");
             }
         }
+        for c in &g.classes {
+            let _ = writeln!(
+                o,
+                "{} families: {} isostatic, {} fitted, {} over less than {} decade(s) of P (left out)",
+                c.class.name(),
+                c.families,
+                c.fitted,
+                c.narrow,
+                jamrec::analysis::MIN_FIT_DECADES
+            );
+            for (name, v) in [("A", &c.a), ("B", &c.b), ("P_0", &c.p0), ("G_0", &c.g0)] {
+                if v.n == 0 {
+                    continue;
+                }
+                let _ = writeln!(
+                    o,
+                    "  {name:<3} ({} families): mean {}, median {}, geometric mean {}",
+                    v.n,
+                    with_interval(v.mean.as_ref()),
+                    with_interval(v.median.as_ref()),
+                    with_interval(v.geometric_mean.as_ref())
+                );
+            }
+        }
+        let _ = writeln!(
+            o,
+            "master curve: rms of ln(G/G_0) about the law over {} onset-family states with P <= P_0/2: {}",
+            g.collapse_states,
+            with_interval(g.collapse_rms.as_ref())
+        );
+    }
+    for s in &e.scaling_with_n {
+        let _ = writeln!(
+            o,
+            "scaling with N, d = {}, alpha = {} (exponent [95 % interval, trajectories resampled within each N]):",
+            s.dim,
+            Value::from(s.alpha)
+        );
+        let iv = &s.intervals;
+        for (name, x) in [
+            ("<A> (mean, onset class)", &iv.a),
+            ("<B> (mean, onset class)", &iv.b),
+            ("P_0 (geometric mean)", &iv.p0),
+            ("G_0 (geometric mean)", &iv.g0),
+            ("P_c (p-norm)", &iv.p_c),
+            ("G_c (p-norm)", &iv.g_c),
+            ("P_- (geometric mean)", &iv.p_minus),
+        ] {
+            let _ = writeln!(o, "  {name:<24} {}", with_interval(x.as_ref()));
+        }
+    }
+    o
+}
+
+/// `x [lo, hi]`, or `-`.
+fn with_interval(iv: Option<&Interval>) -> String {
+    iv.map_or_else(
+        || "-".into(),
+        |iv| format!("{} [{}, {}]", sig(iv.estimate), sig(iv.lo), sig(iv.hi)),
+    )
+}
+
+/// A number with three significant digits, plain between 1e-3 and 1e4.
+fn sig(x: f64) -> String {
+    if !x.is_finite() {
+        return if x.is_nan() {
+            "-".into()
+        } else if x > 0.0 {
+            "inf".into()
+        } else {
+            "-inf".into()
+        };
+    }
+    let a = x.abs();
+    if a == 0.0 {
+        "0".into()
+    } else if (1e-3..1e4).contains(&a) {
+        let digits = (2 - a.log10().floor() as i32).clamp(0, 5) as usize;
+        format!("{x:.digits$}")
+    } else {
+        format!("{x:.2e}")
+    }
+}
+
+/// The `claims` table: one line per row, then each row's statement and
+/// the reason for its verdict.
+fn claims_table(t: &ClaimsTable, duplicates: &[(String, usize)]) -> String {
+    let mut o = String::new();
+    let b = &t.bootstrap;
+    let _ = writeln!(
+        o,
+        "The paper's claims (CLAIMS.md) against {} trajectories; {:.0} % percentile bootstrap intervals, trajectories resampled within each N ({} resamples, seed {}).",
+        t.trajectories,
+        100.0 * b.level,
+        b.resamples,
+        b.seed
+    );
+    for (id, n) in duplicates {
+        let _ = writeln!(
+            o,
+            "note: run id {id} is read from {n} recordings; each counts as a trajectory"
+        );
+    }
+    let _ = writeln!(
+        o,
+        "{:<31} {:>5} {:<28} {:>12} {:<22} {:<26} verdict",
+        "row", "claim", "paper", "measured", "95 % interval", "N:trajectories"
+    );
+    for r in &t.rows {
+        let unit = if r.unit == "%" { " %" } else { "" };
+        let measured = match (r.kind, r.counterexamples) {
+            (RowKind::Universal, Some(k)) => format!("{k} of {}", r.cases),
+            (RowKind::NotMeasurable, _) => "-".into(),
+            _ => format!("{}{unit}", sig(r.measured)),
+        };
+        let interval = r.interval.as_ref().map_or_else(
+            || "-".into(),
+            |iv| format!("[{}, {}]", sig(iv.lo), sig(iv.hi)),
+        );
+        let sizes = r
+            .groups
+            .iter()
+            .map(|g| format!("{}:{}", g.n, g.trajectories))
+            .collect::<Vec<_>>()
+            .join(" ");
+        let _ = writeln!(
+            o,
+            "{:<31} {:>5} {:<28} {:>12} {:<22} {:<26} {}",
+            r.id,
+            r.claim,
+            r.paper,
+            measured,
+            interval,
+            if sizes.is_empty() { "-".into() } else { sizes },
+            r.verdict.name()
+        );
+    }
+    let [c, i, n, m] = t.verdicts;
+    let _ = writeln!(
+        o,
+        "{} rows: {c} consistent, {i} inconsistent, {n} not enough data, {m} not measurable.",
+        t.rows.len()
+    );
+    let _ = writeln!(
+        o,
+        "{} interval rows judged: about {:.1} of them are expected to miss the paper's value by chance ({:.0} % each) if the paper is right; universal rows admit no exception.",
+        t.judged_intervals,
+        t.expected_by_chance,
+        100.0 * (1.0 - b.level)
+    );
+    let _ = writeln!(o, "\nStatements and reasons:");
+    for r in &t.rows {
+        let _ = writeln!(
+            o,
+            "- {} (claim {}): {}. Paper: {}{}. {}: {}.",
+            r.id,
+            r.claim,
+            r.statement,
+            r.paper,
+            if r.precision.is_finite() {
+                format!(", precision +-{}", sig(r.precision))
+            } else {
+                String::new()
+            },
+            r.verdict.name(),
+            r.reason
+                .strip_prefix(r.verdict.name())
+                .map_or(r.reason.as_str(), |rest| rest
+                    .trim_start_matches(':')
+                    .trim_start())
+        );
+        if !r.note.is_empty() {
+            let _ = writeln!(o, "  {}.", r.note);
+        }
     }
     o
 }
@@ -586,23 +822,31 @@ pub fn write_report(inputs: &Inputs, out: &std::path::Path) -> anyhow::Result<St
         );
     }
     let ensemble = ensemble_of(inputs);
+    let claims = claims_of(inputs, &ensemble);
     let kinds = [
         ("families", TableKind::Families),
         ("changes", TableKind::Changes),
         ("decompose", TableKind::Decompose),
         ("fit", TableKind::Fit),
         ("ensemble", TableKind::Ensemble),
+        ("claims", TableKind::Claims),
     ];
     let render = |which: TableKind, as_json: bool| {
-        let e = (which == TableKind::Ensemble).then_some(&ensemble);
-        render_with(which, inputs, e, as_json)
+        let whole = match which {
+            TableKind::Ensemble => Some(Whole::Ensemble(&ensemble)),
+            TableKind::Claims => Some(Whole::Claims(&claims)),
+            _ => None,
+        };
+        render_with(which, inputs, whole, as_json)
     };
     for (name, which) in kinds {
         std::fs::write(tables.join(format!("{name}.json")), render(which, true)?)?;
         std::fs::write(tables.join(format!("{name}.txt")), render(which, false)?)?;
     }
     let figures = crate::render::write_figures(runs, &ensemble, &out.join("figures"))?;
-    md.push_str("## Ensemble\n\n```\n");
+    md.push_str("## Claims\n\nThe paper's quantitative claims (CLAIMS.md) against these recordings (`jamreplay claims`; verdict rule in its `--help`).\n\n```\n");
+    md.push_str(&render(TableKind::Claims, false)?);
+    md.push_str("```\n\n## Ensemble\n\n```\n");
     md.push_str(&render(TableKind::Ensemble, false)?);
     md.push_str("```\n\n## Families and fits\n\n```\n");
     md.push_str(&render(TableKind::Fit, false)?);
@@ -624,7 +868,7 @@ pub fn write_report(inputs: &Inputs, out: &std::path::Path) -> anyhow::Result<St
     md.push_str("Tables: `tables/*.json` (machine readable) and `tables/*.txt`.\n");
     std::fs::write(out.join("report.md"), &md)?;
     Ok(format!(
-        "{} figures and 5 tables in {}; index: {}\n",
+        "{} figures and 6 tables in {}; index: {}\n",
         figures.len(),
         out.display(),
         out.join("report.md").display()
