@@ -259,3 +259,94 @@ fn on_default_runs_the_replays_families_are_the_families_along_the_path() {
     );
     assert!(unjammed_runs >= 1, "a run with an unjammed stretch");
 }
+
+/// Issue 20, "what must be shown": the fit of a family from its interior
+/// samples (`--family-samples 8` on a ladder of 2 targets per decade) agrees
+/// with the fit of the same family from a dense ladder (20 per decade, no
+/// samples), within the two fits' own uncertainties: on 2D N = 32 alpha 5/2
+/// seeds 1-3, every family the dense ladder fits over at least a decade of
+/// P and the sparse run has too, matched by its contact number and lowest
+/// phi (the onset and the changes up to the first jump are located by
+/// continuation, whatever the ladder). Measured: |z| <= 1.8 for A and B over
+/// seven such families of seeds 1-4 (one more, past a jump, landed
+/// elsewhere).
+#[test]
+fn a_familys_fit_from_its_samples_agrees_with_a_dense_ladders() {
+    let dir = jamrec::scratch::tempdir().expect("tempdir");
+    let d = dir.path();
+    for seed in ["1", "2", "3"] {
+        let common = [
+            "run", "--n", "32", "--alpha", "2.5", "--seed", seed, "--quiet",
+        ];
+        run(
+            JAMREC,
+            d,
+            &[
+                &common[..],
+                &[
+                    "--per-decade",
+                    "2",
+                    "--family-samples",
+                    "8",
+                    "--out",
+                    "sparse",
+                ],
+            ]
+            .concat(),
+        );
+        run(
+            JAMREC,
+            d,
+            &[&common[..], &["--per-decade", "20", "--out", "dense"]].concat(),
+        );
+    }
+    let fits = |sub: &str| -> Vec<Value> {
+        let o = run(JAMREPLAY, d, &["fit", sub, "--json"]);
+        serde_json::from_slice(&o.stdout).expect("json")
+    };
+    let (sparse, dense) = (fits("sparse"), fits("dense"));
+    assert_eq!(sparse.len(), 3);
+    let mut compared = 0;
+    for (rs, rd) in sparse.iter().zip(&dense) {
+        assert_eq!(rs["run_id"], rd["run_id"]);
+        let key = |f: &Value| {
+            (
+                f["n_contacts"].as_u64(),
+                f["phi_min"].as_f64().expect("phi"),
+            )
+        };
+        for fd in rd["families"].as_array().expect("families") {
+            if fd["g"].is_null() || fd["fitted_decades"].as_f64().unwrap_or(0.0) < 1.0 {
+                continue;
+            }
+            let (n, phi) = key(fd);
+            // A family past a jump can differ (the escape's landing
+            // depends on where the trials fell): those are not compared.
+            let Some(fs) = rs["families"]
+                .as_array()
+                .expect("families")
+                .iter()
+                .find(|f| key(f).0 == n && (key(f).1 - phi).abs() <= 1e-12 * phi)
+            else {
+                continue;
+            };
+            assert!(fs["samples"].as_u64().expect("samples") >= 8);
+            assert!(fs["states"].as_u64() < fd["states"].as_u64());
+            for (v, s) in [("a", "sigma_a"), ("b", "sigma_b")] {
+                let (x, y) = (fs["g"][v].as_f64().expect(v), fd["g"][v].as_f64().expect(v));
+                let sigma = fs["g"][s]
+                    .as_f64()
+                    .expect(s)
+                    .hypot(fd["g"][s].as_f64().expect(s));
+                assert!(
+                    (x - y).abs() <= 3.0 * sigma,
+                    "{} family {}: {v} {x} (samples) vs {y} (dense), sigma {sigma}",
+                    rs["run_id"],
+                    fd["family"]
+                );
+            }
+            compared += 1;
+        }
+    }
+    assert!(compared >= 4, "{compared} families compared");
+}

@@ -13,7 +13,8 @@
 //! default since 1.1), frozen before 1.2 recorded the neighbour and moduli
 //! settings. Format 1.2: main at commit 7b76657, frozen before 1.3 recorded
 //! Newton's outcome, the NEWTON_FAILED status and whether each state is
-//! converged.
+//! converged. Format 1.3: main at commit 8643400, frozen before 1.4 recorded
+//! the family samples (phase FAMILY, `family_samples` in the header).
 
 use std::path::PathBuf;
 
@@ -102,6 +103,23 @@ fn golden_recording_1_2_reads_to_the_frozen_messages_without_the_1_3_fields() {
             _ => {}
         }
     }
+}
+
+#[test]
+fn golden_recording_1_3_reads_to_the_frozen_messages_without_family_samples() {
+    let header = golden(3);
+    assert_eq!(header.protocol, msg::Protocol::Newton as i32);
+    // 1.3 has no family samples: none read, the header's count and range
+    // read as the defaults 1.3 ran with.
+    let p = params_from_header(&header).expect("parameters");
+    let d = RunParams::new(2, 16, 2.0, 3);
+    assert_eq!(
+        (p.protocol.family_samples, p.protocol.family_min_decades),
+        (0, d.protocol.family_min_decades)
+    );
+    let rec = read_recording(&dir(3).join("d2-n16-a2000-s3.mcap")).expect("reads");
+    assert!(rec.messages.iter().all(|m| !matches!(m,
+        Message::State(s) if s.phase == msg::Phase::Family as i32)));
 }
 
 /// Format 1.3 on a fresh run of the golden parameters: every recorded state

@@ -849,6 +849,7 @@ mod tests {
             header: newton(),
             states: Vec::new(),
             changes: vec![c.clone(), fold.clone()],
+            samples: Vec::new(),
             complete: true,
         };
         let joined = changes(&t);

@@ -427,6 +427,7 @@ mod tests {
             },
             states,
             changes,
+            samples: Vec::new(),
             complete: true,
         };
         let families = crate::families(&trajectory);

@@ -29,6 +29,14 @@
 //! - Unjammed members (`P = 0` or no backbone: after a collapse until the
 //!   re-jamming) belong to no family; the stretch is skipped and the next
 //!   jammed member opens a new family.
+//!
+//! # Samples
+//!
+//! States sampled inside the families (`jamrec run --family-samples`, phase
+//! FAMILY) are members too: each joins the family whose range of phi holds
+//! it strictly and whose network it has, in phi order among the members.
+//! They are recorded after the change that closes their family, so they
+//! take no part in cutting the path.
 
 use super::Trajectory;
 use crate::trajectory::{End, StatePoint};
@@ -44,13 +52,16 @@ pub enum Member {
     Lower(usize),
     /// The upper end of change `k`: the first state of the family it opens.
     Upper(usize),
+    /// A state sampled inside the family: an index into
+    /// `Trajectory::samples`.
+    Sample(usize),
 }
 
 impl Member {
     /// Whether it is a change end (not a ladder state).
     #[must_use]
     pub fn is_change_end(self) -> bool {
-        !matches!(self, Self::State(_))
+        matches!(self, Self::Lower(_) | Self::Upper(_))
     }
 }
 
@@ -131,6 +142,7 @@ pub fn member_point(t: &Trajectory, m: Member) -> Option<StatePoint> {
         Member::State(k) => t.states.get(k).cloned(),
         Member::Lower(k) => t.change_end(k, End::Lower),
         Member::Upper(k) => t.change_end(k, End::Upper),
+        Member::Sample(k) => t.samples.get(k).cloned(),
     }
 }
 
@@ -268,7 +280,31 @@ pub fn families(t: &Trajectory) -> Vec<Family> {
         }
     }
     b.close(None);
-    b.out
+    let mut out = b.out;
+    for (k, s) in t.samples.iter().enumerate() {
+        if !s.is_jammed() {
+            continue;
+        }
+        let home = out.iter_mut().find(|f| {
+            f.phi_min < s.phi
+                && s.phi < f.phi_max
+                && f.members
+                    .first()
+                    .and_then(|&m| member_point(t, m))
+                    .is_some_and(|p| p.network == s.network)
+        });
+        if let Some(f) = home {
+            let at = f
+                .members
+                .iter()
+                .position(|&m| member_point(t, m).is_some_and(|p| p.phi > s.phi))
+                .unwrap_or(f.members.len());
+            f.members.insert(at, Member::Sample(k));
+            f.pressure_min = f.pressure_min.min(s.pressure);
+            f.pressure_max = f.pressure_max.max(s.pressure);
+        }
+    }
+    out
 }
 
 #[cfg(test)]
@@ -343,6 +379,7 @@ mod tests {
             },
             states,
             changes,
+            samples: Vec::new(),
             complete: true,
         }
     }

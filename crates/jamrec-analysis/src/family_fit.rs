@@ -182,6 +182,8 @@ pub struct FittedFamily {
     /// Number of change ends among its members (0, 1 or 2): the upper end
     /// of the change that opens it, the lower end of the one that closes it.
     pub change_ends: usize,
+    /// Number of states sampled inside it (`jamrec run --family-samples`).
+    pub samples: usize,
     /// Ladder index of its first ladder state; for a family that holds none,
     /// the ladder state below it (the opening change's `from_state_index`).
     pub first_state: u64,
@@ -265,6 +267,11 @@ impl FittedFamily {
             number: f.number,
             states: f.states.len(),
             change_ends: f.n_change_ends(),
+            samples: f
+                .members
+                .iter()
+                .filter(|m| matches!(m, crate::Member::Sample(_)))
+                .count(),
             first_state,
             opened_by: change(f.opened_by).map(|c| c.change_index),
             closed_by: change(f.closed_by).map(|c| c.change_index),
@@ -345,6 +352,7 @@ mod tests {
             },
             states,
             changes: Vec::new(),
+            samples: Vec::new(),
             complete: true,
         }
     }

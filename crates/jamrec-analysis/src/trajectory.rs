@@ -103,6 +103,9 @@ pub struct Trajectory {
     pub states: Vec<StatePoint>,
     /// Bracketed contact changes, in order.
     pub changes: Vec<msg::ContactChange>,
+    /// States sampled inside the families (phase FAMILY, `jamrec run
+    /// --family-samples`), with their moduli, in recorded order.
+    pub samples: Vec<StatePoint>,
     /// Whether the recording ends with a run end (a complete run).
     pub complete: bool,
 }
@@ -124,6 +127,8 @@ impl Trajectory {
         let mut states: Vec<StatePoint> = Vec::new();
         let mut pending: Option<StatePoint> = None;
         let mut changes = Vec::new();
+        let mut samples: Vec<StatePoint> = Vec::new();
+        let mut sample: Option<StatePoint> = None;
         let mut complete = false;
         for m in messages {
             match m {
@@ -134,6 +139,15 @@ impl Trajectory {
                     if let Some(mut s) = pending.take().filter(|s| s.index == md.state_index) {
                         s.set_moduli(md);
                         states.push(s);
+                    }
+                }
+                Message::State(s) if s.phase == msg::Phase::Family as i32 => {
+                    sample = Some(StatePoint::of(s, None));
+                }
+                Message::Moduli(md) if md.phase == msg::Phase::Family as i32 => {
+                    if let Some(mut s) = sample.take() {
+                        s.set_moduli(md);
+                        samples.push(s);
                     }
                 }
                 Message::Change(c) => changes.push(c.clone()),
@@ -148,6 +162,7 @@ impl Trajectory {
             header,
             states,
             changes,
+            samples,
             complete,
         })
     }

@@ -57,15 +57,17 @@ impl<'a, T: serde::Serialize> RunView<'a, T> {
 }
 
 /// A family in `families` (without its fits): its members are its ladder
-/// states (`states` of them, at ladder indices `ladder_states`) and
+/// states (`states` of them, at ladder indices `ladder_states`),
 /// `change_ends` change ends (the upper end of change `opened_by`, the
-/// lower end of change `closed_by`).
+/// lower end of change `closed_by`) and `samples` states sampled inside it
+/// (`jamrec run --family-samples`).
 #[derive(serde::Serialize)]
 struct FamilyView {
     number: usize,
     members: usize,
     states: usize,
     change_ends: usize,
+    samples: usize,
     ladder_states: Vec<u64>,
     first_state: u64,
     opened_by: Option<u64>,
@@ -83,9 +85,10 @@ impl FamilyView {
     fn of(t: &Trajectory, f: &FittedFamily, fam: &Family) -> Self {
         Self {
             number: f.number,
-            members: f.states + f.change_ends,
+            members: f.states + f.change_ends + f.samples,
             states: f.states,
             change_ends: f.change_ends,
+            samples: f.samples,
             ladder_states: fam
                 .states
                 .iter()
@@ -114,6 +117,7 @@ struct Families {
     n_without_ladder_states: usize,
     n_ladder_state_members: usize,
     n_change_end_members: usize,
+    n_sample_members: usize,
     families: Vec<FamilyView>,
 }
 
@@ -130,6 +134,7 @@ impl Families {
             n_without_ladder_states: families.iter().filter(|f| f.states == 0).count(),
             n_ladder_state_members: families.iter().map(|f| f.states).sum(),
             n_change_end_members: families.iter().map(|f| f.change_ends).sum(),
+            n_sample_members: families.iter().map(|f| f.samples).sum(),
             families,
         }
     }
@@ -391,11 +396,12 @@ fn table(which: TableKind, runs: &[Loaded]) -> String {
                 let _ = writeln!(o, "{}", run_label(r));
                 let _ = writeln!(
                     o,
-                    "{} families ({} without a ladder state); members: {} ladder states, {} change ends",
+                    "{} families ({} without a ladder state); members: {} ladder states, {} change ends, {} samples",
                     fs.n_families,
                     fs.n_without_ladder_states,
                     fs.n_ladder_state_members,
-                    fs.n_change_end_members
+                    fs.n_change_end_members,
+                    fs.n_sample_members
                 );
                 let _ = writeln!(
                     o,

@@ -391,9 +391,10 @@ fn families_table(members: &[&ArchiveInput<'_>]) -> Table {
         "family",
         fits.iter().map(|(_, f)| f.number as u32).collect(),
     );
-    // Members: `states` ladder states and `change_ends` change ends (the
-    // upper end of change `opened_by`, the lower end of `closed_by`);
-    // `fitted` of them have finite P > 0 and moduli.
+    // Members: `states` ladder states, `change_ends` change ends (the
+    // upper end of change `opened_by`, the lower end of `closed_by`) and
+    // `samples` states sampled inside; `fitted` of them have finite P > 0
+    // and moduli.
     t.u32(
         "states",
         fits.iter().map(|(_, f)| f.states as u32).collect(),
@@ -401,6 +402,10 @@ fn families_table(members: &[&ArchiveInput<'_>]) -> Table {
     t.u32(
         "change_ends",
         fits.iter().map(|(_, f)| f.change_ends as u32).collect(),
+    );
+    t.u32(
+        "samples",
+        fits.iter().map(|(_, f)| f.samples as u32).collect(),
     );
     t.u32(
         "fitted",

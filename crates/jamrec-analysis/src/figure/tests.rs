@@ -67,6 +67,7 @@ fn run(a: f64, n_iso: usize, n_extra: usize) -> RunAnalysis {
         },
         states,
         changes: Vec::new(),
+        samples: Vec::new(),
         complete: true,
     };
     let changes: Vec<ClassifiedChange> = if n_extra > 0 {

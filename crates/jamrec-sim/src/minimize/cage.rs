@@ -332,9 +332,16 @@ fn joint_polish<const D: usize>(
     let n = movers.len() * (D + 1);
     let mut x: Vec<Vector<D>> = movers.iter().map(|&k| packing.positions[k]).collect();
     let gap = |x: &[Vector<D>], m: usize, j: usize| {
-        let xj = if rattler[j] { x[local[j]] } else { packing.positions[j] };
+        let xj = if rattler[j] {
+            x[local[j]]
+        } else {
+            packing.positions[j]
+        };
         let r = packing.sim_box.min_image(x[m] - xj);
-        (r, 0.5 * (packing.diameters[movers[m]] + packing.diameters[j]))
+        (
+            r,
+            0.5 * (packing.diameters[movers[m]] + packing.diameters[j]),
+        )
     };
     // The start: each rattler's smallest gap of its set.
     let mut t: Vec<f64> = (0..movers.len())
@@ -805,7 +812,8 @@ mod tests {
                 // the other rattler held where it is.
                 for i in -20..=20 {
                     for j in -20..=20 {
-                        let x = p.positions[k] + Vector::<2>::new(f64::from(i), f64::from(j)) * 2e-3;
+                        let x =
+                            p.positions[k] + Vector::<2>::new(f64::from(i), f64::from(j)) * 2e-3;
                         assert!(smallest(&p, k, x) <= t + 1e-12, "{k}: {i} {j}");
                     }
                 }

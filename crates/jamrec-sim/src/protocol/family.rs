@@ -82,12 +82,7 @@ pub(super) fn sample_family<const D: usize>(
     {
         return Ok(0);
     }
-    let phis = sample_phis(
-        start.phi,
-        top.phi,
-        pressure_max.map(|_| end.phi),
-        samples,
-    );
+    let phis = sample_phis(start.phi, top.phi, pressure_max.map(|_| end.phi), samples);
     let mut a = rebuilt(ctx, start);
     let band = crate::energy::band_pairs(&a.packing, &mut ctx.field, &a.obs.rattler);
     // The opening end's tangent: one factorization, counted with the first

@@ -309,7 +309,10 @@ mod tests {
         let back = params_from_header(&old).expect("read");
         let d = ProtocolParams::for_alpha(2.5);
         assert_eq!(
-            (back.protocol.family_samples, back.protocol.family_min_decades),
+            (
+                back.protocol.family_samples,
+                back.protocol.family_min_decades
+            ),
             (0, d.family_min_decades)
         );
     }

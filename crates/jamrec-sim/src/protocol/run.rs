@@ -646,9 +646,8 @@ fn ladder_from<const D: usize>(
                 // The family this change closes, and the one it opens.
                 let closed = if sampling {
                     let opened = change.upper.clone().filter(|u| u.pressure > 0.0);
-                    std::mem::replace(&mut family_start, opened).map(|s| {
-                        (s, change.lower.clone(), change.lower_pressure_max.clone())
-                    })
+                    std::mem::replace(&mut family_start, opened)
+                        .map(|s| (s, change.lower.clone(), change.lower_pressure_max.clone()))
                 } else {
                     None
                 };

@@ -221,7 +221,13 @@ mod tests {
             family_samples: Some(3),
             ..Settings::default()
         };
-        assert_eq!(s.params(2, 32, 2.0, 1).expect("valid").protocol.family_samples, 3);
+        assert_eq!(
+            s.params(2, 32, 2.0, 1)
+                .expect("valid")
+                .protocol
+                .family_samples,
+            3
+        );
         for refused in [
             Settings {
                 protocol: Some(ProtocolMode::Reference),

@@ -33,7 +33,11 @@ fn run(samples: u32) -> Vec<Message> {
 }
 
 fn network(s: &msg::PackingState) -> BTreeSet<(u32, u32)> {
-    s.contact_i.iter().copied().zip(s.contact_j.iter().copied()).collect()
+    s.contact_i
+        .iter()
+        .copied()
+        .zip(s.contact_j.iter().copied())
+        .collect()
 }
 
 /// A state without its step clock (samples shift the clock of what follows).
@@ -150,7 +154,10 @@ fn every_long_family_is_sampled_on_its_own_network_and_the_path_is_unchanged() {
         // samples below the maximum.
         let mut last = a.pressure;
         for &(phi, pressure, bulk) in got.iter().take(k as usize) {
-            assert!(phi <= top.phi && pressure > last && bulk > 0.0, "family {f}");
+            assert!(
+                phi <= top.phi && pressure > last && bulk > 0.0,
+                "family {f}"
+            );
             last = pressure;
         }
     }
