@@ -242,8 +242,9 @@ fn format_1_3_records_newton_outcomes_and_counts_them_at_the_end() {
             _ => None,
         })
         .expect("header");
+    // Written with the current format (1.4 added the family samples).
     let f = header.format.as_ref().expect("format");
-    assert_eq!((f.major, f.minor), (1, 3));
+    assert_eq!((f.major, f.minor), (1, 4));
 }
 
 /// The Lees-Edwards minimum image `x_i - x_j` of a recorded 2D state (the
