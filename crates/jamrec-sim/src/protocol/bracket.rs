@@ -87,7 +87,8 @@ pub fn rejamming_cut<const D: usize>(
     p_resolved: f64,
 ) -> Result<Cut<D>, ProtocolError> {
     let mut cut = Cut::new(lo.clone(), hi.clone());
-    let (steps, capped) = bisect_in_phi(ctx, &mut cut.a, &mut cut.b, change, p_resolved)?;
+    let (steps, capped, lo_phi) = bisect_in_phi(ctx, &mut cut.a, &mut cut.b, change, p_resolved)?;
+    cut.lo_phi = lo_phi;
     cut.steps = steps;
     cut.capped = capped;
     record_cut(&mut cut);
@@ -157,7 +158,7 @@ pub fn change_message<const D: usize>(
         restarts: refined.restarts,
         escape_tries: refined.escape_tries,
     };
-    build_change(
+    let mut change = build_change(
         ctx,
         a,
         b,
@@ -167,7 +168,12 @@ pub fn change_message<const D: usize>(
         (step_cap, truncated),
         (event, refined.steps),
         mechanics,
-    )
+    );
+    // The bracket in phi runs from its lower bound, which unbalanced
+    // re-jamming trials can have raised above `a`'s phi.
+    let lo = cut.lo_phi.max(a.state.phi());
+    change.phi_rel_width = (b.state.phi() - lo) / lo;
+    change
 }
 
 /// How a change came about mechanically (format 1.3).
@@ -190,12 +196,16 @@ pub struct Cut<const D: usize> {
     hist_w: Vec<f64>,
     hist_d: Vec<f64>,
     hist_phi: Vec<f64>,
+    /// The bracket's lower bound in phi: `a`'s, or above it when unbalanced
+    /// trials of a re-jamming raised it ([`super::refine::bisect_in_phi`]).
+    lo_phi: f64,
 }
 
 impl<const D: usize> Cut<D> {
     /// A bracket not yet narrowed.
     pub fn new(a: LabeledState<D>, b: LabeledState<D>) -> Self {
         Self {
+            lo_phi: a.state.phi(),
             a,
             b,
             steps: 0,

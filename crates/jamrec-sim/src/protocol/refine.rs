@@ -993,9 +993,10 @@ pub const UNJAMMED_MAX_STEPS: u32 = 64;
 /// basin), until the upper end's pressure is at most `p_resolved` (the
 /// caller's resolution of the pressure scale: near the jamming point FIRE
 /// needs tens of thousands of iterations per trial at alpha = 2.5) or the
-/// ends are [`REFINE_ULPS`] ulps of phi apart. Returns the trials run and
-/// whether [`UNJAMMED_MAX_STEPS`] ended it first; each trial is emitted as a
-/// compression step (`Below`: not re-jammed).
+/// ends are [`REFINE_ULPS`] ulps of phi apart. Returns the trials run,
+/// whether [`UNJAMMED_MAX_STEPS`] ended it first, and the bracket's lower
+/// bound in phi (above `a`'s when an unbalanced trial raised it); each trial
+/// is emitted as a compression step (`Below`: not re-jammed).
 ///
 /// In the Newton protocol a trial re-jams only into a balanced state
 /// ([`super::encode::is_converged`]). Just above the re-jamming point FIRE
@@ -1013,7 +1014,7 @@ pub fn bisect_in_phi<const D: usize>(
     b: &mut LabeledState<D>,
     target_index: u32,
     p_resolved: f64,
-) -> Result<(u32, bool), ProtocolError> {
+) -> Result<(u32, bool, f64), ProtocolError> {
     let net_a = ctx.bracket_network(&a.state);
     let newton = ctx.params.protocol.mode == ProtocolMode::Newton;
     // The bracket's lower bound: `a`, or an unbalanced trial above it.
@@ -1023,7 +1024,7 @@ pub fn bisect_in_phi<const D: usize>(
         && b.state.pressure() > p_resolved
     {
         if steps >= UNJAMMED_MAX_STEPS {
-            return Ok((steps, true));
+            return Ok((steps, true, lo_phi));
         }
         let phi = 0.5 * (lo_phi + b.state.phi());
         if !(phi > lo_phi && phi < b.state.phi()) {
@@ -1059,7 +1060,7 @@ pub fn bisect_in_phi<const D: usize>(
             *b = next;
         }
     }
-    Ok((steps, false))
+    Ok((steps, false, lo_phi))
 }
 
 /// The state of the network that `a`'s family reached past its event,
