@@ -19,14 +19,34 @@
 //! closed by a jump ends at the instability, where the family approaches a
 //! fold; a member past the family's pressure maximum (`B < 0`, between the
 //! maximum and the fold) is not fitted, and the maximum recorded with the
-//! closing change (`lower_pressure_max`, B = 0, finite G) is fitted instead,
-//! in path order. The mirror: a family opened just above a fold of its own
+//! closing change (`lower_pressure_max`, B = 0, finite G) is a member in
+//! its place, in path order (fitted unless the fold rule below leaves it
+//! out, as it does for most: 2D alpha 5/2, 2025 of 2342 at N = 64 and
+//! 128, whose `lambda_min` there is below a fifth of the family's peak).
+//! The mirror: a family opened just above a fold of its own
 //! (`B < 0` at its first member) has its first member kept out, and the
 //! state the opening change records where a pressure-controlled protocol
-//! first meets it (`upper_landing`, at `P*` with `B > 0`) is fitted. Unjammed ends (`P = 0`) are no
-//! members, so never fitted. A member that repeats the one before it (the
+//! first meets it (`upper_landing`, at `P*` with `B > 0`) is fitted.
+//! Unjammed ends (`P = 0`) are no members, so never fitted. A member that repeats the one before it (the
 //! same P and phi: a jump that lands in a ladder target's window records its
 //! upper end and the ladder state as one state) is fitted once.
+//!
+//! # Near a fold
+//!
+//! A family that ends in an instability approaches a fold at `phi*`, where
+//! the lowest non-trivial eigenvalue of the backbone Hessian `lambda_min`
+//! goes to zero like `sqrt(phi* - phi)` and the soft mode's share of the
+//! non-affine response, `~ 1/lambda_min`, sends `G` (and, generically, `B`)
+//! to `-infinity`; `A P^e - B P` does not hold there. The fit leaves out a
+//! family's last states from the first one past its `lambda_min` peak
+//! whose `lambda_min` is below [`FOLD_LAMBDA_FRACTION`] (a fifth) of the
+//! peak ([`FoldCut`]: how many, from which state, in the fit's JSON as
+//! `fold`). The rule reads `lambda_min` because it is where a fold shows:
+//! not in `B`, which stays smooth to the fold in some families, and not in
+//! a distance to `phi*` or to the pressure maximum, which varies from
+//! family to family (the measurement is with the constant). The states
+//! past the pressure maximum (`B < 0`) are out already (above), counted in
+//! `FoldCut::past_pressure_max`.
 //!
 //! # Weights and range
 //!
@@ -75,6 +95,57 @@ pub const MIN_FIT_STATES: usize = 3;
 /// family fixes one combination of them, its `G` and slope there).
 pub const MIN_FIT_DECADES: f64 = 1.0;
 
+/// The fold rule: a family's last states, from the first one past the
+/// family's peak of `lambda_min` (the lowest non-trivial eigenvalue of the
+/// backbone Hessian) whose `lambda_min` is below this fraction of the
+/// peak, are left out of its fits.
+///
+/// Measured on 2D alpha = 5/2 (`examples/fold_probe.rs` and
+/// `scripts/fold-deviation.py`; 100 runs at N = 128, 80 at N = 64 and 20
+/// more at N = 64 with 32 samples per family): over the 111 onset families
+/// that end below `3 P_0`, the deviation of each state from the law fitted
+/// over the states up to the family's `lambda_min` peak, in units of the
+/// law's scale `A P^e + B P`, against `lambda_min / peak`:
+///
+/// | `lambda_min / peak` | up to the peak | 0.99-1 | 0.95-0.99 | 0.8-0.95 | 0.5-0.8 | < 0.2 |
+/// |---|---|---|---|---|---|---|
+/// | states | 4000 | 23 | 31 | 21 | 4 | 22 |
+/// | median deviation | 0.05 % | 0.85 % | 1.4 % | 1.3 % | 1.0 % | 170 % |
+/// | above 1 % | 5 % | 39 % | 65 % | 57 % | 25 % | 95 % |
+///
+/// The law holds to 1 % up to the peak and stops holding to 1 % (in the
+/// median) once `lambda_min` has fallen about 1 % below it. The fold
+/// itself, below a fifth of the peak (the closing change's lower end or
+/// recorded pressure maximum, within 1e-9 of `phi*` in `ln phi`), is off by
+/// a median 1.7 times the law's scale (a tenth of them by over 20 times):
+/// that one state made the fit fail. The distance to the fold does not
+/// order the rest: the 26 states within 1e-9 to 1e-6 of `phi*` in `ln phi`
+/// (21 onset families) follow the law to a median 0.02 %, none off by 1 %,
+/// while the softening of some later families spans 1e-3, and
+/// `1 - P/P_max` reaches 0 at every family's last state, fold or not. `B` need not show the fold: of the 733
+/// families closed by a fold, an unstable successor or a collapse whose
+/// last state has `lambda_min` below a tenth of the state before, 36 keep
+/// `B` there above 0.9 of that state's.
+///
+/// Why a fifth, not 0.99. At alpha = 2 `lambda_min` falls linearly with
+/// `P` from a family's first state (the stress term of the contact forces)
+/// to 0.2-0.99 of its peak at the family's last state, while `G` follows
+/// the law (N = 64, 10 runs with 16 samples per family): a cut at 0.99 of
+/// the peak would leave out 255 of the 411 onset-family states and push 2
+/// of the 10 onset fits below a decade; a fifth leaves out none. At alpha
+/// = 5/2, 777 of the 813 last states of families closed by a fold, an
+/// unstable successor or a collapse lie below a fifth of the peak. The
+/// states between a fifth and 0.99 of the peak stay in (2 % of the alpha
+/// = 5/2 onset states above, off by about 1 %).
+///
+/// The effect on the master curve (the claims row `master-curve`, onset
+/// families off by more than 0.1 rms in `ln(G/G_0)` below `P_0/2`): 30 of
+/// 97 before the rule, 16 after at N = 64; 23 of 85 and 11 at N = 128. Of
+/// the 27 left, 26 reach above `20 P_0`, where the law bends away with no
+/// fold near (`tests::a_fold_at_the_end_of_a_family_is_left_out_of_its_fit`
+/// tests the rule on synthetic families with a fold).
+pub const FOLD_LAMBDA_FRACTION: f64 = 0.2;
+
 /// A family's fittable states as columns (finite `P > 0`, finite `G`,
 /// `G_a`, `G_n`), ladder states and change ends, in path order.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -87,12 +158,67 @@ pub struct FamilyColumns {
     pub g_affine: Vec<f64>,
     /// `G_n`.
     pub g_nonaffine: Vec<f64>,
+    /// The states left out near the family's fold, and why.
+    pub fold: FoldCut,
+}
+
+/// What the fold rule ([`FOLD_LAMBDA_FRACTION`]) found in one family.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FoldStatus {
+    /// Its `lambda_min` goes soft past its peak: its last states, from the
+    /// first one below `FOLD_LAMBDA_FRACTION` of the peak, are left out.
+    Softened,
+    /// Its `lambda_min` never falls below `FOLD_LAMBDA_FRACTION` of its
+    /// peak after it: nothing left out.
+    #[default]
+    Stiff,
+    /// No state has a recorded `lambda_min` (files before format 1.1):
+    /// the rule cannot apply, nothing left out.
+    NoLambda,
+    /// The rule was not applied ([`FamilyColumns::of_with`] with `None`).
+    Off,
+}
+
+/// The states of a family kept out of its fit near a fold: how many, and
+/// why (in the fit's JSON as `fold`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct FoldCut {
+    /// What the rule found.
+    pub status: FoldStatus,
+    /// Fittable states left out by the rule: the family's last ones, from
+    /// the first past its `lambda_min` peak with `lambda_min <
+    /// FOLD_LAMBDA_FRACTION lambda_peak`.
+    pub left_out: usize,
+    /// The largest `lambda_min` over the family's fittable states.
+    pub lambda_peak: Option<f64>,
+    /// `P` of the first state left out.
+    pub from_pressure: Option<f64>,
+    /// `phi` of the first state left out.
+    pub from_phi: Option<f64>,
+    /// Its `lambda_min / lambda_peak`.
+    pub from_ratio: Option<f64>,
+    /// States not fitted because they lie past the family's pressure
+    /// maximum (`B < 0`, between the maximum and the fold), counted apart
+    /// (not in `left_out`).
+    pub past_pressure_max: usize,
 }
 
 impl FamilyColumns {
-    /// The fittable states of `f`, a family of `t`.
+    /// The fittable states of `f`, a family of `t`, with the replay's fold
+    /// rule ([`FOLD_LAMBDA_FRACTION`]).
     #[must_use]
     pub fn of(t: &Trajectory, f: &Family) -> Self {
+        Self::of_with(t, f, Some(FOLD_LAMBDA_FRACTION))
+    }
+
+    /// The fittable states of `f` with the fold rule at `fold_fraction` (the
+    /// members past the family's `lambda_min` peak, from the first whose
+    /// `lambda_min` is below `fold_fraction` of the peak, are left out), or
+    /// without it (`None`: every state on the `B >= 0` side is fitted, as
+    /// before the rule).
+    #[must_use]
+    pub fn of_with(t: &Trajectory, f: &Family, fold_fraction: Option<f64>) -> Self {
         let mut c = Self::default();
         let mut prev: Option<(u64, u64)> = None;
         let mut points = f.points(t);
@@ -130,7 +256,8 @@ impl FamilyColumns {
                 .unwrap_or(points.len());
             points.insert(at, p);
         }
-        for s in &points {
+        let mut kept = Vec::with_capacity(points.len());
+        for s in points {
             // A jump that lands in a ladder target's window records one
             // state twice, as its upper end and as the ladder state (the
             // same P and phi): fitted once.
@@ -138,22 +265,73 @@ impl FamilyColumns {
             if prev.replace(key) == Some(key) {
                 continue;
             }
+            if !(s.pressure.is_finite()
+                && s.pressure > 0.0
+                && s.g.is_finite()
+                && s.g_affine.is_finite()
+                && s.g_nonaffine.is_finite())
+            {
+                continue;
+            }
             // States past the family's pressure maximum (B < 0: P falls
             // towards the fold while G runs to -infinity) are not on the
             // branch `A P^e - B P` describes, and a pressure-controlled
             // protocol never reaches them: they are kept out of the fits.
-            if s.pressure.is_finite()
-                && s.pressure > 0.0
-                && (s.bulk.is_nan() || s.bulk >= 0.0)
-                && s.g.is_finite()
-                && s.g_affine.is_finite()
-                && s.g_nonaffine.is_finite()
-            {
-                c.pressure.push(s.pressure);
-                c.g.push(s.g);
-                c.g_affine.push(s.g_affine);
-                c.g_nonaffine.push(s.g_nonaffine);
+            if s.bulk < 0.0 {
+                c.fold.past_pressure_max += 1;
+                continue;
             }
+            kept.push(s);
+        }
+        // The fold rule: the last states, from the first one past the
+        // family's lambda_min peak whose lambda_min is below `fold_fraction`
+        // of the peak, are left out.
+        let cut = match fold_fraction {
+            None => {
+                c.fold.status = FoldStatus::Off;
+                kept.len()
+            }
+            Some(fraction) => {
+                let peak = kept
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, s)| s.lambda_min.is_finite() && s.lambda_min > 0.0)
+                    .max_by(|a, b| a.1.lambda_min.total_cmp(&b.1.lambda_min));
+                match peak {
+                    None => {
+                        c.fold.status = FoldStatus::NoLambda;
+                        kept.len()
+                    }
+                    Some((at, top)) => {
+                        let lambda_peak = top.lambda_min;
+                        c.fold.lambda_peak = Some(lambda_peak);
+                        let soft = kept[at + 1..]
+                            .iter()
+                            .position(|s| s.lambda_min < fraction * lambda_peak)
+                            .map(|k| at + 1 + k);
+                        match soft {
+                            None => {
+                                c.fold.status = FoldStatus::Stiff;
+                                kept.len()
+                            }
+                            Some(k) => {
+                                c.fold.status = FoldStatus::Softened;
+                                c.fold.from_pressure = Some(kept[k].pressure);
+                                c.fold.from_phi = Some(kept[k].phi);
+                                c.fold.from_ratio = Some(kept[k].lambda_min / lambda_peak);
+                                k
+                            }
+                        }
+                    }
+                }
+            }
+        };
+        c.fold.left_out = kept.len() - cut;
+        for s in &kept[..cut] {
+            c.pressure.push(s.pressure);
+            c.g.push(s.g);
+            c.g_affine.push(s.g_affine);
+            c.g_nonaffine.push(s.g_nonaffine);
         }
         c
     }
@@ -213,6 +391,9 @@ pub struct FittedFamily {
     /// Fitted over fewer than [`MIN_FIT_DECADES`] decades: `A` and `B` are
     /// poorly determined (flagged, left out of the class statistics).
     pub narrow_range: bool,
+    /// The states the fold rule left out of the fit, and why
+    /// ([`FOLD_LAMBDA_FRACTION`]).
+    pub fold: FoldCut,
     /// The states fitted (see the module).
     #[serde(skip)]
     pub columns: FamilyColumns,
@@ -230,10 +411,17 @@ pub struct FittedFamily {
 }
 
 impl FittedFamily {
-    /// Fits family `f` of trajectory `t`.
+    /// Fits family `f` of trajectory `t` (with the fold rule).
     #[must_use]
     pub fn of(t: &Trajectory, f: &Family) -> Self {
-        let columns = FamilyColumns::of(t, f);
+        Self::of_with(t, f, Some(FOLD_LAMBDA_FRACTION))
+    }
+
+    /// Fits family `f` of trajectory `t` with the fold rule at
+    /// `fold_fraction`, or without it (`None`; [`FamilyColumns::of_with`]).
+    #[must_use]
+    pub fn of_with(t: &Trajectory, f: &Family, fold_fraction: Option<f64>) -> Self {
+        let columns = FamilyColumns::of_with(t, f, fold_fraction);
         let alpha = t.alpha();
         let fit = |v: &[f64]| {
             (columns.len() >= MIN_FIT_STATES)
@@ -284,6 +472,7 @@ impl FittedFamily {
             fitted: columns.len(),
             fitted_decades,
             narrow_range: fitted_decades < MIN_FIT_DECADES,
+            fold: columns.fold,
             columns,
             g,
             g_affine,
@@ -338,6 +527,7 @@ mod tests {
             g_affine: ga,
             g_nonaffine: ga - g,
             bulk: 1.0,
+            lambda_min: f64::NAN,
             window_missed: false,
         }
     }
@@ -487,6 +677,250 @@ mod tests {
             assert!(at(0.1) > 5.0, "alpha {alpha}: {spread:?}");
             assert!(spread.windows(2).all(|w| w[1] < w[0]), "{spread:?}");
         }
+    }
+
+    /// A synthetic family on `G = A P^e - B P` (1 % noise on `A P^e`) with
+    /// a fold at `phi*` built in consistently, in `u = ln phi` and the
+    /// distance `x = ln phi* - u`: the soft mode's eigenvalue goes like
+    /// `f(x) = sqrt(1 - exp(-x/w))` (so `lambda_min^2` is linear in `phi`
+    /// near `phi*`, and 1 far from it), `lambda_min = l_0 (P/P_end)^e f(x)`
+    /// (the contact stiffness rises like `P^e`), `P = P_reg(u) - beta (1 -
+    /// f(x))` with `P_reg ~ (u - u_c)^(alpha-1)` (for `beta > 0` a pressure
+    /// maximum before the fold, past which `B = dP/du` runs to -infinity),
+    /// and `G = A P^e - B P - C (1/f(x) - 1)` (the soft mode's `-1/lambda`,
+    /// `~ -(phi* - phi)^(-1/2)` near the fold). Members as a run records
+    /// them: the ladder (10 targets per decade) up to the pressure maximum,
+    /// 8 samples evenly in `ln phi` up to it and one between it and the
+    /// fold, the closing change's lower end just below `phi*` (`B < 0` when
+    /// `beta > 0`) with the maximum it records (`lower_pressure_max`, `B =
+    /// 0`), and the upper end with one ladder state on a second network.
+    /// `beta = 0` is a fold that does not show in `B` (`B > 0` to the end,
+    /// no recorded maximum), as measured in some families.
+    struct FoldFamily {
+        /// The trajectory.
+        t: Trajectory,
+        /// `A`, `B` of the law.
+        a: f64,
+        b: f64,
+    }
+
+    fn fold_family(rng: &mut rand_chacha::ChaCha8Rng, beta_on: bool) -> FoldFamily {
+        use rand::RngExt as _;
+        let (alpha, a, b) = (2.5, 0.002, 40.0);
+        let e = (alpha - 2.0) / (alpha - 1.0);
+        let p0 = f64::powf(a / b, alpha - 1.0);
+        // The family runs over three decades of P, to half its P_0.
+        let p_end = 0.5 * p0;
+        let (u_c, width) = (0.84f64.ln(), 1e-3);
+        let u_star = u_c + width;
+        // The fold's width in u: 0.5 % to 5 % of the distance to jamming.
+        let w = width * 10f64.powf(-2.3 + rng.random::<f64>());
+        let scale_end = a * p_end.powf(e) + b * p_end;
+        // The soft mode's amplitude: 1e-5 to 1e-3 of the law's scale at the
+        // end, so that 1e-10 w from phi* G is off by 1 to 100 times that
+        // scale (measured at the fold: a median 1.7 times, a tenth over 20).
+        let c = 10f64.powf(-5.0 + 2.0 * rng.random::<f64>()) * scale_end;
+        let p_reg = |u: f64| p_end * ((u - u_c) / width).powf(alpha - 1.0);
+        let dp_reg = |u: f64| (alpha - 1.0) * p_reg(u) / (u - u_c);
+        let f = |x: f64| (-(-x / w).exp_m1()).sqrt();
+        let df = |x: f64| (-x / w).exp() / (2.0 * w * f(x));
+        // The pressure maximum 1e-10 w below phi*: dP/du = dP_reg - beta f' = 0.
+        let x_max = 1e-10 * w;
+        let beta = if beta_on {
+            dp_reg(u_star - x_max) / df(x_max)
+        } else {
+            0.0
+        };
+        let pressure = |u: f64| p_reg(u) - beta * (1.0 - f(u_star - u));
+        let bulk = |u: f64| dp_reg(u) - beta * df(u_star - u);
+        let lambda = |u: f64| 1e-5 * (p_reg(u) / p_end).powf(e) * f(u_star - u);
+        let mut noise = || 1.0 + 0.01 * normal(rng);
+        let mut point = |u: f64, index: u64, phase: msg::Phase, b_at: Option<f64>| {
+            let p = pressure(u);
+            let g = a * p.powf(e) * noise() - b * p - c * (1.0 / f(u_star - u) - 1.0);
+            let s = msg::PackingState {
+                state_index: index,
+                phase: phase as i32,
+                pressure_target: p,
+                pressure: p,
+                phi: u.exp(),
+                contact_i: vec![0],
+                contact_j: vec![1],
+                n_contacts: 30,
+                lambda_min: lambda(u),
+                ..Default::default()
+            };
+            let m = msg::Moduli {
+                g,
+                g_affine: 2.0 * g + 1e-3,
+                g_nonaffine: g + 1e-3,
+                bulk: b_at.unwrap_or_else(|| bulk(u)),
+                ..Default::default()
+            };
+            (s, m)
+        };
+        let u_max = if beta_on {
+            u_star - x_max
+        } else {
+            u_star - 1e-10 * w
+        };
+        // The ladder: P = P_t on the rising branch, by bisection in u.
+        let u_lo = u_c + width * 1e-2;
+        let p_lo = pressure(u_lo);
+        let mut states = Vec::new();
+        let mut k = 0u64;
+        loop {
+            let target = p_lo * 10f64.powf(k as f64 / 10.0);
+            if target > pressure(u_max) {
+                break;
+            }
+            let (mut lo, mut hi) = (u_lo, u_max);
+            for _ in 0..200 {
+                let mid = 0.5 * (lo + hi);
+                if pressure(mid) < target {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            let (s, m) = point(hi, k, msg::Phase::Ladder, None);
+            let mut sp = StatePoint::of(&s, Some(&m));
+            sp.index = k;
+            states.push(sp);
+            k += 1;
+        }
+        let samples: Vec<StatePoint> = (1..=8)
+            .map(|j| u_lo + (u_max - u_lo) * f64::from(j) / 9.0)
+            .chain(beta_on.then_some(u_star - 0.5 * x_max))
+            .map(|u| {
+                let (s, m) = point(u, 0, msg::Phase::Family, None);
+                StatePoint::of(&s, Some(&m))
+            })
+            .collect();
+        // The closing change: its lower end past the maximum (or at the
+        // fold's edge for beta = 0), the maximum it records, its upper end
+        // on a second network with one ladder state above.
+        let (lower, lower_moduli) = point(
+            if beta_on {
+                u_star - 0.25 * x_max
+            } else {
+                u_max
+            },
+            0,
+            msg::Phase::Bracket,
+            None,
+        );
+        let top = beta_on.then(|| point(u_max, 0, msg::Phase::Bracket, Some(0.0)));
+        let second = |p: f64, phase: msg::Phase| {
+            (
+                msg::PackingState {
+                    state_index: k,
+                    phase: phase as i32,
+                    pressure_target: p,
+                    pressure: p,
+                    phi: (u_star + 1e-6).exp(),
+                    contact_i: vec![0, 1],
+                    contact_j: vec![1, 2],
+                    n_contacts: 31,
+                    excess_contacts: 1,
+                    lambda_min: 1e-5,
+                    ..Default::default()
+                },
+                msg::Moduli {
+                    g: 1e-5,
+                    g_affine: 2e-5,
+                    g_nonaffine: 1e-5,
+                    bulk: 1e-3,
+                    ..Default::default()
+                },
+            )
+        };
+        let (upper, upper_moduli) = second(0.9 * p_end, msg::Phase::Bracket);
+        let (s2, m2) = second(p_end, msg::Phase::Ladder);
+        let mut sp2 = StatePoint::of(&s2, Some(&m2));
+        sp2.phi *= 1.0 + 1e-6;
+        states.push(sp2);
+        let change = msg::ContactChange {
+            change_index: 0,
+            from_state_index: k - 1,
+            to_state_index: k,
+            lower: Some(lower),
+            lower_moduli: Some(lower_moduli),
+            upper: Some(upper),
+            upper_moduli: Some(upper_moduli),
+            lower_pressure_max: top.as_ref().map(|t| t.0.clone()),
+            lower_pressure_max_moduli: top.map(|t| t.1),
+            max_nonaffine_displacement: 0.1,
+            ..Default::default()
+        };
+        let mut t = trajectory(alpha, states);
+        t.changes = vec![change];
+        t.samples = samples;
+        FoldFamily { t, a, b }
+    }
+
+    /// The fold rule on synthetic families that end at a fold
+    /// ([`fold_family`]: 100 with a pressure maximum before `phi*`, 100 with
+    /// a fold that does not show in `B`): with the rule the fitted `A` and
+    /// `B` lie within the fit's own uncertainty of the truth (within 4
+    /// sigma all, within 2 sigma about 95 %), the rule leaves out the last
+    /// state or two (the maximum or the lower end at the fold, and any
+    /// state already a fifth softer than the peak) and the family collapses
+    /// onto the master curve; without it (`FamilyColumns::of_with(.., None)`:
+    /// the states on the `B >= 0` side, the maximum among them) the fitted
+    /// `A` misses the truth by over 4 of the rule's sigmas and the collapse
+    /// by more than its tolerance in nearly every family (all 200 here, with
+    /// the fold's state off by 1 to 100 times the law's scale). With `beta =
+    /// 0` nothing lies past a pressure maximum and none is recorded: leaving
+    /// out the `B < 0` states or the maxima would leave the fold in.
+    #[test]
+    fn a_fold_at_the_end_of_a_family_is_left_out_of_its_fit() {
+        use rand::SeedableRng as _;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(23);
+        let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt();
+        let (mut within2, mut total) = (0usize, 0usize);
+        let (mut missed, mut off_curve, mut families) = (0usize, 0usize, 0usize);
+        for beta_on in [true, false] {
+            for _ in 0..100 {
+                let s = fold_family(&mut rng, beta_on);
+                let fams = crate::families(&s.t);
+                assert_eq!(fams.len(), 2, "the fold family and the one above");
+                let with = FittedFamily::of(&s.t, &fams[0]);
+                let without = FittedFamily::of_with(&s.t, &fams[0], None);
+                assert_eq!(with.samples, if beta_on { 9 } else { 8 });
+                // The rule left out the fold's end and nothing far from it.
+                assert_eq!(with.fold.status, FoldStatus::Softened);
+                assert!((1..=3).contains(&with.fold.left_out), "{:?}", with.fold);
+                assert!(with.fold.from_ratio.expect("ratio") < FOLD_LAMBDA_FRACTION);
+                assert_eq!(with.fitted + with.fold.left_out, without.fitted);
+                assert_eq!(without.fold.status, FoldStatus::Off);
+                // B < 0 states (past the maximum) are out either way.
+                let past = if beta_on { 2 } else { 0 };
+                assert_eq!(with.fold.past_pressure_max, past);
+                let g = with.well_ranged_fit().expect("fitted over a decade");
+                for (x, truth, sigma) in [(g.a, s.a, g.sigma_a), (g.b, s.b, g.sigma_b)] {
+                    let pull = (x - truth) / sigma;
+                    assert!(pull.abs() < 4.0, "beta {beta_on}: {g:?}");
+                    within2 += usize::from(pull.abs() < 2.0);
+                    total += 1;
+                }
+                let alpha = s.t.alpha();
+                let on_curve = rms(&crate::classes::collapse_deviations(&with, alpha));
+                assert!(on_curve < 0.1, "with the rule: rms {on_curve}");
+                families += 1;
+                let bad = without.well_ranged_fit().expect("fitted");
+                missed += usize::from((bad.a - s.a).abs() > 4.0 * g.sigma_a);
+                let dev = crate::classes::collapse_deviations(&without, alpha);
+                off_curve += usize::from(dev.is_empty() || rms(&dev) > 0.1);
+            }
+        }
+        let share = within2 as f64 / total as f64;
+        assert!((0.92..=0.98).contains(&share), "{share} within 2 sigma");
+        eprintln!(
+            "without the rule: A off by > 4 sigma in {missed} of {families}, off the master curve in {off_curve}"
+        );
+        assert!(missed >= families * 9 / 10, "{missed} of {families}");
+        assert!(off_curve >= families * 9 / 10, "{off_curve} of {families}");
     }
 
     /// Two states are not fitted; a state with a NaN modulus is left out of

@@ -36,7 +36,8 @@ pub use decompose::{Decomposed, decompose, fit_delta_g};
 pub use ensemble::{GridPoint, GroupKey, MeanSe, grid, mean_se, p_minus};
 pub use families::{Family, Member, families, member_point};
 pub use family_fit::{
-    FamilyColumns, FittedFamily, MIN_FIT_DECADES, MIN_FIT_STATES, fit_families, onset_family,
+    FOLD_LAMBDA_FRACTION, FamilyColumns, FittedFamily, FoldCut, FoldStatus, MIN_FIT_DECADES,
+    MIN_FIT_STATES, fit_families, onset_family,
 };
 pub use group::{
     EnsembleAnalysis, GroupAnalysis, GroupStatistic, ScalingIntervals, SizeScaling,

@@ -31,6 +31,12 @@ pub struct StatePoint {
     pub g_nonaffine: f64,
     /// Bulk modulus.
     pub bulk: f64,
+    /// The lowest non-trivial eigenvalue of the backbone Hessian
+    /// (`PackingState::lambda_min`, format 1.1; NaN where it was not
+    /// computed, recorded as 0). It goes to zero at a fold, like
+    /// `sqrt(phi* - phi)` (PHYSICS.md 9): the fit's fold rule reads it
+    /// ([`crate::FOLD_LAMBDA_FRACTION`]).
+    pub lambda_min: f64,
     /// P jumped over this target's window.
     pub window_missed: bool,
 }
@@ -57,6 +63,11 @@ impl StatePoint {
             g_affine: f64::NAN,
             g_nonaffine: f64::NAN,
             bulk: f64::NAN,
+            lambda_min: if s.lambda_min > 0.0 {
+                s.lambda_min
+            } else {
+                f64::NAN
+            },
             window_missed: s.window_missed,
         };
         if let Some(m) = moduli {

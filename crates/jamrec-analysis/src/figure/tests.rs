@@ -53,6 +53,7 @@ fn run(a: f64, n_iso: usize, n_extra: usize) -> RunAnalysis {
                 g_affine: 2.0 * g,
                 g_nonaffine: g,
                 bulk: 1.0,
+                lambda_min: f64::NAN,
                 window_missed: false,
             }
         })
