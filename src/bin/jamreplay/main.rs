@@ -66,15 +66,30 @@ enum Command {
     Decompose(Table),
     /// Per family: G = A P^e - B P (and G_a, G_n), P_0, G_0
     ///
-    /// Linear least squares over the family's states (ladder states and
-    /// change ends on the B > 0 side), each residual weighted by 1/P^e: a
-    /// residual relative to the leading term A P^e, so every decade of P
-    /// counts alike. `fitted_decades` is the range of P the fit covers; a
-    /// fit over less than one decade (MIN_FIT_DECADES) is flagged
+    /// Linear least squares over the family's states (ladder states,
+    /// samples and change ends on the B > 0 side), each residual weighted
+    /// by 1/P^e: a residual relative to the leading term A P^e, so every
+    /// decade of P counts alike. `fitted_decades` is the range of P the fit
+    /// covers; a fit over less than one decade (MIN_FIT_DECADES) is flagged
     /// `narrow_range`: its A and B are poorly determined (at a tenth of a
     /// decade the error of A is about ten times the states' deviation from
     /// the law), and the class statistics of `ensemble` and `claims` leave
     /// it out.
+    ///
+    /// Near a fold the law does not hold (lambda_min -> 0 like sqrt(phi* -
+    /// phi), and G runs to -infinity like 1/lambda_min): a family's last
+    /// states, from the first one past its peak of lambda_min (the lowest
+    /// eigenvalue of the backbone Hessian) whose lambda_min is below a fifth
+    /// of that peak (FOLD_LAMBDA_FRACTION), are left out of its fit. Column
+    /// `fold` of the table, and `fold` in the JSON: how many (`left_out`),
+    /// why (`status`: softened, stiff, no_lambda), from which state
+    /// (`from_pressure`, `from_phi`, `from_ratio` = its lambda_min / peak),
+    /// and the states not fitted for lying past the pressure maximum (B <
+    /// 0, `past_pressure_max`). Measured on 2D alpha = 5/2 (N = 64, 128):
+    /// the states at the fold are off the law by a median 1.7 times its
+    /// scale A P^e + B P; the rule takes the onset families off the master
+    /// curve from 30 of 97 to 16 (N = 64) and from 23 of 85 to 11 (N =
+    /// 128).
     Fit(Table),
     /// Ensemble means on the target grid, F(P), P_-, the p-norm fit of <G>
     ///

@@ -519,11 +519,12 @@ fn table(which: TableKind, runs: &[Loaded]) -> String {
                 );
                 let _ = writeln!(
                     o,
-                    "{:>6} {:>6} {:>4} {:>6} {:>7} {:>12} {:>12} {:>12} {:>12} {:>10} {:>12} {:>12}",
+                    "{:>6} {:>6} {:>4} {:>6} {:>4} {:>7} {:>12} {:>12} {:>12} {:>12} {:>10} {:>12} {:>12}",
                     "family",
                     "ladder",
                     "ends",
                     "fitted",
+                    "fold",
                     "Nc-Nc0",
                     "A",
                     "sigma_A",
@@ -537,11 +538,12 @@ fn table(which: TableKind, runs: &[Loaded]) -> String {
                     let g = f.g.as_ref();
                     let _ = writeln!(
                         o,
-                        "{:>6} {:>6} {:>4} {:>6} {:>7} {:>12} {:>12} {:>12} {:>12} {:>10} {:>12} {:>12}",
+                        "{:>6} {:>6} {:>4} {:>6} {:>4} {:>7} {:>12} {:>12} {:>12} {:>12} {:>10} {:>12} {:>12}",
                         f.number,
                         f.states,
                         f.change_ends,
                         f.fitted,
+                        f.fold.left_out,
                         f.excess_contacts,
                         fmt_opt(g.map(|g| g.a)),
                         fmt_opt(g.map(|g| g.sigma_a)),

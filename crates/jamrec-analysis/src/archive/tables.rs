@@ -394,7 +394,8 @@ fn families_table(members: &[&ArchiveInput<'_>]) -> Table {
     // Members: `states` ladder states, `change_ends` change ends (the
     // upper end of change `opened_by`, the lower end of `closed_by`) and
     // `samples` states sampled inside; `fitted` of them have finite P > 0
-    // and moduli.
+    // and moduli, and are fitted (`fold_left_out` more are left out near
+    // the family's fold).
     t.u32(
         "states",
         fits.iter().map(|(_, f)| f.states as u32).collect(),
@@ -410,6 +411,11 @@ fn families_table(members: &[&ArchiveInput<'_>]) -> Table {
     t.u32(
         "fitted",
         fits.iter().map(|(_, f)| f.fitted as u32).collect(),
+    );
+    // States the fold rule left out of the fit (crate::FOLD_LAMBDA_FRACTION).
+    t.u32(
+        "fold_left_out",
+        fits.iter().map(|(_, f)| f.fold.left_out as u32).collect(),
     );
     t.opt_u64("opened_by", fits.iter().map(|(_, f)| f.opened_by).collect());
     t.opt_u64("closed_by", fits.iter().map(|(_, f)| f.closed_by).collect());
