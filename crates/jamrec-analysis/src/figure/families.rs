@@ -1,9 +1,12 @@
 //! Figures of the families: G(P) of the isostatic families (1), the
-//! distributions of their coefficients (2, 10), the collapse (3).
+//! distributions of their coefficients (2, 10), the collapse (3) and the
+//! master curve of the onset families (3b).
 
 use super::model::*;
 use super::text::*;
 use super::*;
+use crate::claims::COLLAPSE_TOLERANCE;
+use crate::classes::{FamilyClass, class_families, collapse_deviations};
 use crate::fit::{Scales, collapsed};
 use crate::{FittedFamily, MIN_FIT_STATES, onset_family};
 
@@ -192,6 +195,162 @@ fn coefficient_histograms(
     );
     let cols = if panels.len() >= 2 { 2 } else { 1 };
     Some(Spec::new(name, title, caption, panels).cols(cols))
+}
+
+/// Largest `x = P/P_0` the master-curve figure shows (the law's
+/// `x^e - x` is at -1.3 to -2 there, for alpha = 3 to 2).
+pub(super) const MASTER_X_MAX: f64 = 3.0;
+
+/// The range of `G/G_0` the master-curve figure shows.
+pub(super) const MASTER_Y_RANGE: (f64, f64) = (-2.0, 1.0);
+
+/// 3b. The master curve (claim 5): `G^(1)/G_0` vs `P/P_0` of the onset
+///    families (isostatic first families whose `G` fit covers a decade,
+///    with `A, B > 0`), each state scaled by its own family's `P_0`, `G_0`,
+///    with the paper's law `x^e - x`; per `(d, N, alpha)` group the rms of
+///    `ln(G/G_0)` about the law over the states with `P <= P_0/2` and its
+///    bootstrap interval ([`crate::GroupAnalysis::collapse_rms`], the
+///    number the claims row `master-curve` reports), and the families off
+///    the law by more than [`COLLAPSE_TOLERANCE`] rms (open markers).
+pub(super) fn master_curve(ctx: &FigureInputs<'_>) -> Option<Spec> {
+    let mut panels = Vec::new();
+    let mut notes = Vec::new();
+    let (mut n_fam, mut n_states, mut outside, mut left_out) = (0usize, 0usize, 0usize, 0usize);
+    for kind in ctx.kinds() {
+        let alpha = kind.1 as f64 / 1000.0;
+        let e = (alpha - 2.0) / (alpha - 1.0);
+        let mut series = Vec::new();
+        let mut xs = Vec::new();
+        for (key, members) in ctx.groups_of(kind) {
+            let color = ctx.color(key);
+            let (mut on, mut off) = (Vec::new(), Vec::new());
+            // Families drawn, judged (with states below P_0/2) and off.
+            let (mut fams, mut judged, mut bad) = (0usize, 0usize, 0usize);
+            for r in members {
+                for f in class_families(r.analysis, FamilyClass::Onset) {
+                    let (Some(_), Some(p0), Some(g0)) = (f.well_ranged_fit(), f.p0, f.g0) else {
+                        continue;
+                    };
+                    fams += 1;
+                    left_out += f.fold.left_out;
+                    let dev = collapse_deviations(f, alpha);
+                    let rms = (dev.iter().map(|d| d * d).sum::<f64>() / dev.len() as f64).sqrt();
+                    let is_off = !dev.is_empty() && rms > COLLAPSE_TOLERANCE;
+                    judged += usize::from(!dev.is_empty());
+                    bad += usize::from(is_off);
+                    for (&p, &g) in f.columns.pressure.iter().zip(&f.columns.g) {
+                        let (x, y) = (p / p0, g / g0);
+                        if !(x.is_finite() && y.is_finite() && x > 0.0) {
+                            continue;
+                        }
+                        if x > MASTER_X_MAX || y < MASTER_Y_RANGE.0 || y > MASTER_Y_RANGE.1 {
+                            outside += 1;
+                            continue;
+                        }
+                        n_states += 1;
+                        xs.push(x);
+                        if is_off { &mut off } else { &mut on }.push((x, y));
+                    }
+                }
+            }
+            if fams == 0 {
+                continue;
+            }
+            n_fam += fams;
+            let rms = ctx
+                .group(key)
+                .and_then(|g| g.collapse_rms.map(|iv| (iv, g.collapse_states)));
+            let rms_text = rms.map_or_else(
+                || "rms -".to_owned(),
+                |(iv, n)| {
+                    format!(
+                        "rms {} [{}, {}] over {n} states",
+                        short(iv.estimate),
+                        short(iv.lo),
+                        short(iv.hi)
+                    )
+                },
+            );
+            let label = format!("{}: {rms_text}; {bad} of {judged} off", ctx.label(key));
+            notes.push(format!("{}, {}", group_label_full(key), label_tail(&label)));
+            let mut s = Series::new(
+                color,
+                Style::Points {
+                    marker: Marker::Circle,
+                    size: 3,
+                    filled: true,
+                },
+                on,
+            );
+            s.label = Some(label);
+            series.push(s);
+            if !off.is_empty() {
+                series.push(Series::new(
+                    color,
+                    Style::Points {
+                        marker: Marker::Circle,
+                        size: 3,
+                        filled: false,
+                    },
+                    off,
+                ));
+            }
+        }
+        if series.is_empty() {
+            continue;
+        }
+        let lo = minmax(&xs).0;
+        let lo = if lo.is_finite() { lo } else { 1e-3 };
+        let law: Vec<Pt> = logspace(lo, MASTER_X_MAX, 200)
+            .into_iter()
+            .map(|x| (x, x.powf(e) - x))
+            .collect();
+        let mut m = Series::new(BLACK, Style::Dashed { width: 3 }, law);
+        m.label = Some(if e == 0.0 {
+            "paper's law 1 − x".to_owned()
+        } else {
+            format!("paper's law x^{} − x", frac(e))
+        });
+        series.push(m);
+        panels.push(Panel {
+            title: format!("master curve, {}", kind_label(kind)),
+            x: Axis::log("x = P/P₀".into()),
+            y: Axis {
+                fixed: Some(MASTER_Y_RANGE),
+                ..Axis::lin("G/G₀".into())
+            },
+            series,
+            zero_line: true,
+            ..Panel::default()
+        });
+    }
+    if panels.is_empty() {
+        return None;
+    }
+    let caption = format!(
+        "Master curve of the onset families (the isostatic first family of each trajectory, fitted over a decade with A > 0 and B > 0; {n_fam} families, {n_states} states): \
+         G/G₀ vs x = P/P₀ with each family's own P₀ = (A/B)^(α−1), G₀ = A^(α−1) B^(2−α); dashed: the paper's law x^e − x, e = (α−2)/(α−1). \
+         The states are the fitted ones: {left_out} states near the families' folds are left out by the fit's fold rule (lambda_min below {} of its peak), \
+         and {outside} states beyond x = {} or outside G/G₀ in [{}, {}] are not drawn. \
+         Open markers: the families off the law by more than {COLLAPSE_TOLERANCE} rms in ln(G/G₀) over their states with P ≤ P₀/2 (the claims row master-curve). \
+         rms of ln(G/G₀) about the law over all those states, with its 95 % bootstrap interval (trajectories resampled): {}. Log x, linear y.",
+        short(crate::FOLD_LAMBDA_FRACTION),
+        short(MASTER_X_MAX),
+        short(MASTER_Y_RANGE.0),
+        short(MASTER_Y_RANGE.1),
+        notes.join("; ")
+    );
+    Some(Spec::new(
+        "master_curve",
+        "Master curve of the onset families",
+        caption,
+        panels,
+    ))
+}
+
+/// The part of a legend label after the group's name.
+fn label_tail(label: &str) -> &str {
+    label.split_once(": ").map_or(label, |(_, t)| t)
 }
 
 /// 3. The collapse `(G/G_0)(P/P_0)^(-(alpha-3/2)/(alpha-1))` vs `P/P_0` of

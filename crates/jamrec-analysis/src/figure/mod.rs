@@ -56,10 +56,11 @@ pub fn figures(runs: &[FigureRun<'_>], ensemble: &EnsembleAnalysis) -> Vec<Spec>
         return Vec::new();
     }
     let ctx = FigureInputs::new(runs, ensemble);
-    let builders: [fn(&FigureInputs<'_>) -> Option<Spec>; 10] = [
+    let builders: [fn(&FigureInputs<'_>) -> Option<Spec>; 11] = [
         families::g_vs_p_isostatic,
         families::a_b_distributions,
         families::collapse,
+        families::master_curve,
         changes::delta_g_changes,
         changes::decomposition,
         ensemble::ensemble_g,

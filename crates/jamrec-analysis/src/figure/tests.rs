@@ -253,6 +253,50 @@ fn exact_families_lie_on_the_master_curve() {
     }
 }
 
+/// Figure 3b: onset families exactly on their law lie on the paper's law
+/// `x^e - x` (filled markers); a family bent away from its law (its last
+/// two states at half their `G`) is drawn open and counted off, and each
+/// group's legend gives the rms of `ln(G/G_0)` of the ensemble analysis.
+#[test]
+fn the_master_curve_shows_the_onset_families_on_the_papers_law() {
+    let mut bent = run(1.0, 8, 0);
+    for s in bent.trajectory.states.iter_mut().skip(6) {
+        s.g *= 0.5;
+    }
+    bent.fits = fit_families(&bent.trajectory, &bent.families);
+    let runs = [run(0.8, 6, 0), run(1.2, 6, 0), bent];
+    let s = specs(&runs);
+    let fig = named(&s, "master_curve");
+    assert_eq!(fig.panels.len(), 1);
+    let series = &fig.panels[0].series;
+    assert_eq!(series.len(), 3, "on the law, off it, the law");
+    let filled = |s: &Series| matches!(s.style, Style::Points { filled: true, .. });
+    let (on, off, law) = (&series[0], &series[1], &series[2]);
+    assert!(filled(on) && !filled(off));
+    assert_eq!((on.pts.len(), off.pts.len()), (12, 8));
+    for &(x, y) in &on.pts {
+        assert!(close(y, x.powf(e()) - x, 1e-6), "{x} {y}");
+    }
+    assert_eq!(law.style, Style::Dashed { width: 3 });
+    for &(x, y) in &law.pts {
+        assert!(close(y, x.powf(e()) - x, 1e-12));
+    }
+    let ensemble = analyze_ensemble(&runs);
+    let rms = ensemble.groups[0].collapse_rms.expect("rms").estimate;
+    assert!(rms > 0.1, "{rms}");
+    let label = on.label.as_deref().expect("label");
+    assert!(label.contains("1 of 3 off"), "{label}");
+    assert!(
+        label.contains(&format!("rms {}", text::short(rms))),
+        "{label}"
+    );
+    assert!(
+        fig.caption.contains("3 families, 20 states"),
+        "{}",
+        fig.caption
+    );
+}
+
 /// Figure 4 places each change at `(P*, DeltaG)`; figure 5 shows `G`,
 /// `G_f` and `G_r` with `G_r` the sum of the jumps below `P`.
 #[test]
