@@ -364,6 +364,33 @@ impl<'a> Ctx<'a> {
             .collect()
     }
 
+    /// A row the recordings cannot judge, with the reason.
+    fn not_measurable(
+        &mut self,
+        (id, claim): (&'static str, u32),
+        statement: &str,
+        paper: &str,
+        reason: &str,
+    ) {
+        self.push(
+            Spec {
+                id,
+                claim,
+                statement: statement.into(),
+                paper: paper.into(),
+                lo: f64::NAN,
+                hi: f64::NAN,
+                precision: f64::NAN,
+                unit: "",
+            },
+            None,
+            RowKind::NotMeasurable,
+            (f64::NAN, None, 0, None),
+            Vec::new(),
+            (Verdict::NotMeasurable, reason.into()),
+        );
+    }
+
     fn push(
         &mut self,
         spec: Spec,
@@ -982,25 +1009,11 @@ pub fn claims<'a>(
             pooled_median,
         );
     }
-    ctx.push(
-        Spec {
-            id: "point-delta-g-width",
-            claim: 8,
-            statement: "Across a point change |DeltaG| shrinks as dphi^(alpha-2) with the bracket width dphi for alpha > 2 (PHYSICS.md 9)".into(),
-            paper: "slope alpha - 2".into(),
-            lo: f64::NAN,
-            hi: f64::NAN,
-            precision: f64::NAN,
-            unit: "",
-        },
-        None,
-        RowKind::NotMeasurable,
-        (f64::NAN, None, 0, None),
-        Vec::new(),
-        (
-            Verdict::NotMeasurable,
-            "not measurable from these recordings: a Newton change is recorded at its final bracket only (a few ulps of phi), and the reference protocol's bisection history records widths and displacements, not G".into(),
-        ),
+    ctx.not_measurable(
+        ("point-delta-g-width", 8),
+        "Across a point change |DeltaG| shrinks as dphi^(alpha-2) with the bracket width dphi for alpha > 2 (PHYSICS.md 9)",
+        "slope alpha - 2",
+        "not measurable from these recordings: a Newton change is recorded at its final bracket only (a few ulps of phi), and the reference protocol's bisection history records widths and displacements, not G",
     );
 
     // Claim 9: jumps.
@@ -1098,25 +1111,11 @@ pub fn claims<'a>(
     // Claims 11, 12 and 14: <G>(P), its p-norm fit and scales, the
     // decomposition at large P, F(P): the rows that rebuild the grid.
     grid_rows(&mut ctx, a2, a25, a3);
-    ctx.push(
-        Spec {
-            id: "not-two-power-laws",
-            claim: 11,
-            statement: "<G> is not a sum of two power laws; a p-norm of the two fits it".into(),
-            paper: "p-norm fits better".into(),
-            lo: f64::NAN,
-            hi: f64::NAN,
-            precision: f64::NAN,
-            unit: "",
-        },
-        None,
-        RowKind::NotMeasurable,
-        (f64::NAN, None, 0, None),
-        Vec::new(),
-        (
-            Verdict::NotMeasurable,
-            "not measurable by the replay: it fits the p-norm only, no sum of two power laws to compare with (the p-norm's exponents are the rows above)".into(),
-        ),
+    ctx.not_measurable(
+        ("not-two-power-laws", 11),
+        "<G> is not a sum of two power laws; a p-norm of the two fits it",
+        "p-norm fits better",
+        "not measurable by the replay: it fits the p-norm only, no sum of two power laws to compare with (the p-norm's exponents are the rows above)",
     );
 
     // Claim 13: B > 0 on every ladder state; change ends with B < 0.
