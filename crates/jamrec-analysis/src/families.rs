@@ -146,6 +146,16 @@ pub fn member_point(t: &Trajectory, m: Member) -> Option<StatePoint> {
     }
 }
 
+/// The packing fraction of a member's recorded state (no clone of it).
+fn member_phi(t: &Trajectory, m: Member) -> Option<f64> {
+    match m {
+        Member::State(k) => t.states.get(k).map(|s| s.phi),
+        Member::Lower(k) => t.changes.get(k)?.lower.as_ref().map(|s| s.phi),
+        Member::Upper(k) => t.changes.get(k)?.upper.as_ref().map(|s| s.phi),
+        Member::Sample(k) => t.samples.get(k).map(|s| s.phi),
+    }
+}
+
 /// One step of the path: a ladder state, or a change with its two ends.
 enum Step {
     State(usize),
@@ -281,23 +291,30 @@ pub fn families(t: &Trajectory) -> Vec<Family> {
     }
     b.close(None);
     let mut out = b.out;
+    // Each family's network, once (a member's state is a clone).
+    let networks: Vec<Option<Vec<(u32, u32)>>> = out
+        .iter()
+        .map(|f| {
+            f.members
+                .first()
+                .and_then(|&m| member_point(t, m))
+                .map(|p| p.network)
+        })
+        .collect();
     for (k, s) in t.samples.iter().enumerate() {
         if !s.is_jammed() {
             continue;
         }
-        let home = out.iter_mut().find(|f| {
-            f.phi_min < s.phi
-                && s.phi < f.phi_max
-                && f.members
-                    .first()
-                    .and_then(|&m| member_point(t, m))
-                    .is_some_and(|p| p.network == s.network)
+        let home = (0..out.len()).find(|&i| {
+            out[i].phi_min < s.phi
+                && s.phi < out[i].phi_max
+                && networks[i].as_ref() == Some(&s.network)
         });
-        if let Some(f) = home {
+        if let Some(f) = home.map(|i| &mut out[i]) {
             let at = f
                 .members
                 .iter()
-                .position(|&m| member_point(t, m).is_some_and(|p| p.phi > s.phi))
+                .position(|&m| member_phi(t, m).is_some_and(|phi| phi > s.phi))
                 .unwrap_or(f.members.len());
             f.members.insert(at, Member::Sample(k));
             f.pressure_min = f.pressure_min.min(s.pressure);
